@@ -1,0 +1,472 @@
+//! The campaign file (first part): name, seed, bridge file, and the site and input parameters of the
+//! stochastic wind (paper §3.2, PHYSICS.md §1) and pavement (paper §3.3, PHYSICS.md §2). Every key has the
+//! paper's value as its default; `examples/paper.toml` writes them all out.
+
+use serde::{Deserialize, Serialize};
+
+use super::{check_range, parse_toml, Bridge, CampaignSources};
+use crate::error::ConfigError;
+
+/// The campaign file as written by the user.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignSpec {
+    pub name: String,
+    /// Campaign seed: every stochastic record is a pure function of it and of the record's key values.
+    pub seed: u64,
+    /// Path of the bridge geometry file, relative to the campaign file.
+    pub bridge: String,
+    #[serde(default)]
+    pub numerics: Numerics,
+    #[serde(default)]
+    pub wind: WindSettings,
+    #[serde(default)]
+    pub road: RoadSettings,
+}
+
+/// Settings that affect how numbers are computed, not what is computed.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Numerics {
+    #[serde(default)]
+    pub kernels: Kernels,
+}
+
+/// Which FFT kernels to use. wvbi's own kernels never use fused multiply–add or run-time CPU dispatch and
+/// use a pure-Rust `libm`, so they give the same bits on every x86-64 or AArch64 CPU. RustFFT picks AVX,
+/// SSE or NEON code at run time (`native`), which agrees with the scalar code only to rounding: a cluster
+/// whose workers have different CPU features and must agree bit for bit sets `portable` (scalar FFT,
+/// about 2–3× slower FFTs).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Kernels {
+    #[default]
+    Native,
+    Portable,
+}
+
+/// How the discrete spectrum's variance relates to the target σ (PHYSICS.md §1).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Variance {
+    /// Amplitudes √(2 G(f_k) Δf) as they are: the record's variance is the discrete sum over
+    /// Δf ≤ f_k ≤ f_max, a little below σ² (the part below Δf and above f_max is missing).
+    #[default]
+    Discrete,
+    /// Each point's spectrum is scaled so that the discrete sum equals the nominal σ².
+    Nominal,
+}
+
+/// Turbulent wind parameters (paper §3.2; PHYSICS.md §1). Component order is (u, v, w): along-flow,
+/// across-flow, vertical.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindSettings {
+    /// Terrain roughness length z0 of the log profile U_j = k_r ln(z_j/z0) U_10, m.
+    pub roughness_length_m: f64,
+    /// Terrain factor k_r of the log profile.
+    pub terrain_factor: f64,
+    /// U_10 / U_b, U_b the mean speed at the lowest deck point (paper: 0.82).
+    pub u10_over_ub: f64,
+    /// I_i / I_u with I_u = 1/ln(z/z0) (paper: 1, 0.75, 0.5).
+    pub intensity_ratios: [f64; 3],
+    /// Integral length scales L_u, L_v, L_w, m.
+    pub length_scales_m: [f64; 3],
+    /// Kaimal A of Eq. 6 per component.
+    pub kaimal_a: [f64; 3],
+    /// The ratio B/A in Eq. 6's denominator (1 + B f̃)^(5/3); 1.5 makes the spectrum integrate to σ².
+    pub kaimal_b_over_a: f64,
+    /// Davenport coherence decay across the flow (x̂) per component.
+    pub coherence_cx: [f64; 3],
+    /// Davenport coherence decay in the vertical (ẑ) per component.
+    pub coherence_cz: [f64; 3],
+    /// Time step of the records, s.
+    pub dt_s: f64,
+    /// Frequency step Δf, Hz; the record is periodic with period 1/Δf.
+    pub df_hz: f64,
+    /// Band limit: harmonics above f_max are not synthesised **(choice; see docs/inputs.md)**.
+    pub f_max_hz: f64,
+    /// Nominal 3-s gust factor G = U_3s/U_b used to turn a gust level into U_b **(choice: 1.25)**.
+    pub gust_factor: f64,
+    /// Averaging time of the gust, s.
+    pub gust_averaging_s: f64,
+    /// The gust is measured over t ∈ [0, gust_window_s) of the record **(choice)**.
+    pub gust_window_s: f64,
+    pub variance: Variance,
+    /// Log-spaced anchor frequencies per decade at which the coherence Cholesky factors are computed and
+    /// between which they are interpolated **(choice; see docs/inputs.md)**.
+    pub anchors_per_decade: u32,
+    /// Paper §3.5: β and 180° − β share wind records; the one below 90° uses the x-mirrored record of
+    /// the one above **(choice: on)**. Off: every β has records generated for its own geometry.
+    pub symmetric_records: bool,
+}
+
+impl Default for WindSettings {
+    fn default() -> Self {
+        WindSettings {
+            roughness_length_m: 0.05,
+            terrain_factor: 0.19,
+            u10_over_ub: 0.82,
+            intensity_ratios: [1.0, 0.75, 0.5],
+            length_scales_m: [139.0, 34.75, 13.9],
+            kaimal_a: [6.8, 9.4, 9.4],
+            kaimal_b_over_a: 1.5,
+            coherence_cx: [10.0, 6.5, 6.5],
+            coherence_cz: [10.0, 6.5, 3.0],
+            dt_s: 0.01,
+            df_hz: 0.001,
+            f_max_hz: 5.0,
+            gust_factor: 1.25,
+            gust_averaging_s: 3.0,
+            gust_window_s: 600.0,
+            variance: Variance::Discrete,
+            anchors_per_decade: 24,
+            symmetric_records: true,
+        }
+    }
+}
+
+/// ISO 8608 road class, by its geometric-mean G_d(n0).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+pub enum RoadClass {
+    A,
+    B,
+    C,
+    D,
+    E,
+    F,
+    G,
+    H,
+}
+
+impl RoadClass {
+    /// Geometric mean of G_d(n0) for the class, m³ (n0 = 0.1 cycles/m): 16e-6 for A, ×4 per class.
+    pub fn gd_n0(self) -> f64 {
+        16e-6 * 4f64.powi(self as i32)
+    }
+
+    pub fn name(self) -> &'static str {
+        ["A", "B", "C", "D", "E", "F", "G", "H"][self as usize]
+    }
+}
+
+/// Two-track coherence model (PHYSICS.md §2).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RoadCoherenceModel {
+    /// Isotropic surface with waviness 2: γ(n, d) = z K₁(z), z = 2π n d **(choice, default)**.
+    #[default]
+    Isotropic,
+    /// Independent tracks, γ = 0.
+    None,
+    /// Identical tracks, γ = 1.
+    Full,
+    /// γ(n) from a CSV (columns n [cycles/m], γ), linear interpolation, held constant beyond its ends;
+    /// the same for every track separation.
+    Table,
+}
+
+/// Pavement parameters (paper §3.3; PHYSICS.md §2).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RoadSettings {
+    pub class: RoadClass,
+    /// Overrides the class's G_d(n0), m³.
+    pub gd_n0: Option<f64>,
+    /// Reference spatial frequency n0, cycles/m.
+    pub n0: f64,
+    /// Exponent w of G_d(n) = G_d(n0) (n/n0)^−w.
+    pub waviness: f64,
+    pub n_min: f64,
+    pub n_max: f64,
+    /// Spatial frequency step; the synthesised profile is periodic with period 1/Δn.
+    pub dn: f64,
+    /// Grid spacing of the FFT synthesis; values between grid points are interpolated linearly.
+    pub dx_m: f64,
+    /// Approach before the deck in the direction of travel, m.
+    pub approach_m: f64,
+    /// Run-out after the deck, m.
+    pub runout_m: f64,
+    pub coherence: RoadCoherenceModel,
+    /// CSV file for `coherence = "table"`, relative to the campaign file.
+    pub coherence_table: Option<String>,
+    /// Track separation used by `wvbi inputs road` when none is given, m (vehicle 1's 2b).
+    pub default_track_distance_m: f64,
+}
+
+impl Default for RoadSettings {
+    fn default() -> Self {
+        RoadSettings {
+            class: RoadClass::A,
+            gd_n0: None,
+            n0: 0.1,
+            waviness: 2.0,
+            n_min: 6.3e-4,
+            n_max: 20.0,
+            dn: 1e-4,
+            dx_m: 0.02,
+            approach_m: 250.0,
+            runout_m: 50.0,
+            coherence: RoadCoherenceModel::Isotropic,
+            coherence_table: None,
+            default_track_distance_m: 2.2,
+        }
+    }
+}
+
+impl RoadSettings {
+    /// The road quality parameter G_d(n0) in use, m³.
+    pub fn gd_n0_value(&self) -> f64 {
+        self.gd_n0.unwrap_or_else(|| self.class.gd_n0())
+    }
+}
+
+impl CampaignSpec {
+    /// Parses a campaign file's text.
+    pub fn parse(file: &str, text: &str) -> Result<Self, ConfigError> {
+        parse_toml(file, text)
+    }
+}
+
+/// A validated campaign with its bridge and tables.
+#[derive(Debug, Clone)]
+pub struct Campaign {
+    pub spec: CampaignSpec,
+    pub bridge: Bridge,
+    /// (n, γ) points of a user coherence table, when `road.coherence = "table"`.
+    pub road_coherence_table: Vec<(f64, f64)>,
+}
+
+impl Campaign {
+    pub(crate) fn from_sources(src: &CampaignSources) -> Result<Self, ConfigError> {
+        let file = src.campaign_name.as_str();
+        let spec = CampaignSpec::parse(file, &src.campaign_text)?;
+        validate_wind(file, &spec.wind)?;
+        validate_road(file, &spec.road)?;
+        if spec.name.trim().is_empty() {
+            return Err(ConfigError::invalid(file, "name", "must not be empty"));
+        }
+        let bridge = Bridge::parse(&src.bridge_name, &src.bridge_text)?;
+        let road_coherence_table = match (spec.road.coherence, &spec.road.coherence_table) {
+            (RoadCoherenceModel::Table, Some(t)) => {
+                let text = src
+                    .tables
+                    .iter()
+                    .find(|(n, _)| n == t)
+                    .map(|(_, s)| s.as_str())
+                    .ok_or_else(|| ConfigError::Io {
+                        file: t.clone(),
+                        message: "table not provided".into(),
+                    })?;
+                parse_coherence_table(t, text)?
+            }
+            (RoadCoherenceModel::Table, None) => {
+                return Err(ConfigError::invalid(
+                    file,
+                    "road.coherence_table",
+                    "is required when road.coherence = \"table\"",
+                ))
+            }
+            (_, Some(_)) => {
+                return Err(ConfigError::invalid(
+                    file,
+                    "road.coherence_table",
+                    "is only allowed with road.coherence = \"table\"",
+                ))
+            }
+            _ => Vec::new(),
+        };
+        Ok(Campaign {
+            spec,
+            bridge,
+            road_coherence_table,
+        })
+    }
+
+    /// Parses a campaign whose texts are given directly (tests and embedded examples).
+    pub fn from_texts(
+        campaign_name: &str,
+        campaign: &str,
+        bridge_name: &str,
+        bridge: &str,
+    ) -> Result<Self, ConfigError> {
+        CampaignSources {
+            campaign_name: campaign_name.into(),
+            campaign_text: campaign.into(),
+            bridge_name: bridge_name.into(),
+            bridge_text: bridge.into(),
+            tables: Vec::new(),
+        }
+        .build()
+    }
+}
+
+fn validate_wind(file: &str, w: &WindSettings) -> Result<(), ConfigError> {
+    check_range(
+        file,
+        "wind.roughness_length_m",
+        w.roughness_length_m,
+        1e-5,
+        5.0,
+    )?;
+    check_range(file, "wind.terrain_factor", w.terrain_factor, 0.01, 1.0)?;
+    check_range(file, "wind.u10_over_ub", w.u10_over_ub, 0.1, 2.0)?;
+    for c in 0..3 {
+        let comp = ["u", "v", "w"][c];
+        check_range(
+            file,
+            &format!("wind.intensity_ratios[{c}] ({comp})"),
+            w.intensity_ratios[c],
+            0.0,
+            5.0,
+        )?;
+        check_range(
+            file,
+            &format!("wind.length_scales_m[{c}] ({comp})"),
+            w.length_scales_m[c],
+            0.1,
+            1e4,
+        )?;
+        check_range(
+            file,
+            &format!("wind.kaimal_a[{c}] ({comp})"),
+            w.kaimal_a[c],
+            1e-3,
+            1e3,
+        )?;
+        check_range(
+            file,
+            &format!("wind.coherence_cx[{c}] ({comp})"),
+            w.coherence_cx[c],
+            0.0,
+            1e3,
+        )?;
+        check_range(
+            file,
+            &format!("wind.coherence_cz[{c}] ({comp})"),
+            w.coherence_cz[c],
+            0.0,
+            1e3,
+        )?;
+    }
+    check_range(file, "wind.kaimal_b_over_a", w.kaimal_b_over_a, 1e-3, 1e3)?;
+    check_range(file, "wind.dt_s", w.dt_s, 1e-4, 1.0)?;
+    check_range(file, "wind.df_hz", w.df_hz, 1e-5, 1.0)?;
+    let nyquist = 0.5 / w.dt_s;
+    check_range(
+        file,
+        "wind.f_max_hz",
+        w.f_max_hz,
+        10.0 * w.df_hz,
+        nyquist * 0.999,
+    )?;
+    let n = 1.0 / (w.df_hz * w.dt_s);
+    if (n - n.round()).abs() > 1e-6 * n {
+        return Err(ConfigError::invalid(
+            file,
+            "wind.df_hz",
+            format!("1/(df·dt) = {n} must be a whole number of samples per period"),
+        ));
+    }
+    check_range(file, "wind.gust_factor", w.gust_factor, 1.0, 3.0)?;
+    let period = 1.0 / w.df_hz;
+    check_range(
+        file,
+        "wind.gust_averaging_s",
+        w.gust_averaging_s,
+        w.dt_s,
+        period,
+    )?;
+    check_range(
+        file,
+        "wind.gust_window_s",
+        w.gust_window_s,
+        w.gust_averaging_s,
+        period,
+    )?;
+    if !(2..=200).contains(&w.anchors_per_decade) {
+        return Err(ConfigError::invalid(
+            file,
+            "wind.anchors_per_decade",
+            format!(
+                "{} is out of range; allowed: 2 to 200",
+                w.anchors_per_decade
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn validate_road(file: &str, r: &RoadSettings) -> Result<(), ConfigError> {
+    if let Some(g) = r.gd_n0 {
+        check_range(file, "road.gd_n0", g, 0.0, 1.0)?;
+    }
+    check_range(file, "road.n0", r.n0, 1e-4, 10.0)?;
+    check_range(file, "road.waviness", r.waviness, 0.5, 5.0)?;
+    check_range(file, "road.dn", r.dn, 1e-6, 1.0)?;
+    check_range(file, "road.n_min", r.n_min, 0.0, 100.0)?;
+    check_range(file, "road.n_max", r.n_max, r.n_min + r.dn, 100.0)?;
+    check_range(file, "road.dx_m", r.dx_m, 1e-4, 0.5 / r.n_max * 0.999_999)?;
+    let n = 1.0 / (r.dn * r.dx_m);
+    if (n - n.round()).abs() > 1e-6 * n {
+        return Err(ConfigError::invalid(
+            file,
+            "road.dx_m",
+            format!("1/(dn·dx) = {n} must be a whole number of grid points per period"),
+        ));
+    }
+    check_range(file, "road.approach_m", r.approach_m, 0.0, 1e4)?;
+    check_range(file, "road.runout_m", r.runout_m, 0.0, 1e4)?;
+    check_range(
+        file,
+        "road.default_track_distance_m",
+        r.default_track_distance_m,
+        0.0,
+        10.0,
+    )?;
+    Ok(())
+}
+
+/// Parses a two-column CSV (n [cycles/m], γ ∈ [0, 1]) with an optional header line.
+fn parse_coherence_table(file: &str, text: &str) -> Result<Vec<(f64, f64)>, ConfigError> {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let cols: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parsed = (cols.len() == 2).then(|| (cols[0].parse::<f64>(), cols[1].parse::<f64>()));
+        match parsed {
+            Some((Ok(n), Ok(g))) => {
+                if !(0.0..=1.0).contains(&g) || !n.is_finite() || n < 0.0 {
+                    return Err(ConfigError::invalid(
+                        file,
+                        format!("line {}", i + 1),
+                        format!("n = {n}, γ = {g}: need n ≥ 0 and 0 ≤ γ ≤ 1"),
+                    ));
+                }
+                if pts.last().is_some_and(|p| p.0 >= n) {
+                    return Err(ConfigError::invalid(
+                        file,
+                        format!("line {}", i + 1),
+                        "n must increase",
+                    ));
+                }
+                pts.push((n, g));
+            }
+            _ if pts.is_empty() && i == 0 => {} // header
+            _ => {
+                return Err(ConfigError::invalid(
+                    file,
+                    format!("line {}", i + 1),
+                    format!("`{line}`: expected two numbers `n, gamma`"),
+                ))
+            }
+        }
+    }
+    if pts.is_empty() {
+        return Err(ConfigError::invalid(file, "table", "has no rows"));
+    }
+    Ok(pts)
+}

@@ -1,0 +1,102 @@
+//! Campaign and bridge specifications: the TOML files a user writes, parsed strictly
+//! (`deny_unknown_fields`) and validated, with errors that name the file, the key and the allowed values.
+
+pub mod bridge;
+pub mod campaign;
+
+use std::path::{Path, PathBuf};
+
+pub use bridge::{Bridge, BridgeSpec, Direction, Lane, PointKind, WindPoint};
+pub use campaign::{
+    Campaign, CampaignSpec, Kernels, Numerics, RoadClass, RoadCoherenceModel, RoadSettings,
+    Variance, WindSettings,
+};
+
+use crate::error::ConfigError;
+
+/// The texts a campaign is made of, by file name: the campaign file, the bridge file it names, and any
+/// tables they refer to. Parsing works on these texts so that a worker can build the same campaign from
+/// assets it received over the network; [`CampaignSources::load`] reads them from disk.
+#[derive(Debug, Clone, Default)]
+pub struct CampaignSources {
+    pub campaign_name: String,
+    pub campaign_text: String,
+    pub bridge_name: String,
+    pub bridge_text: String,
+    /// Extra tables (e.g. a road coherence CSV) by the path written in the campaign file.
+    pub tables: Vec<(String, String)>,
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+fn resolve(base: &Path, rel: &str) -> PathBuf {
+    let p = Path::new(rel);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.parent().unwrap_or(Path::new(".")).join(p)
+    }
+}
+
+impl CampaignSources {
+    /// Reads a campaign file and the files it refers to (paths relative to the campaign file).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let campaign_name = path.display().to_string();
+        let campaign_text = read(path)?;
+        let spec = CampaignSpec::parse(&campaign_name, &campaign_text)?;
+        let bridge_path = resolve(path, &spec.bridge);
+        let bridge_name = bridge_path.display().to_string();
+        let bridge_text = read(&bridge_path)?;
+        let mut tables = Vec::new();
+        if let Some(t) = &spec.road.coherence_table {
+            tables.push((t.clone(), read(&resolve(path, t))?));
+        }
+        Ok(CampaignSources {
+            campaign_name,
+            campaign_text,
+            bridge_name,
+            bridge_text,
+            tables,
+        })
+    }
+
+    /// Parses and validates everything.
+    pub fn build(&self) -> Result<Campaign, ConfigError> {
+        Campaign::from_sources(self)
+    }
+}
+
+/// Maps a TOML deserialisation error to a [`ConfigError`] naming the file.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    file: &str,
+    text: &str,
+) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| ConfigError::Parse {
+        file: file.to_string(),
+        message: e.to_string().trim_end().to_string(),
+    })
+}
+
+/// Checks that a number is finite and inside `[lo, hi]`.
+pub(crate) fn check_range(
+    file: &str,
+    key: &str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            file,
+            key,
+            format!("{v} is out of range; allowed: {lo} to {hi}"),
+        ))
+    }
+}

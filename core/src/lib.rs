@@ -1,0 +1,19 @@
+//! wvbi-core: the physics of wind–vehicle–bridge interaction (W-VBI) campaigns.
+//!
+//! This crate is pure and synchronous: no network, no database, no async runtime. It holds the domain
+//! types (campaign and bridge specifications), the stochastic inputs of paper §2 step 1 — turbulent skew
+//! wind fields (§3.2, Veers' method) and two-track ISO 8608 pavements (§3.3) — their seeds, and the
+//! statistics used to verify them. Equation and section numbers refer to
+//! Camara, Jagadeesh & Divall, "Wind-vehicle-bridge interaction and driving safety reliability under skew
+//! winds" (the paper); `PHYSICS.md` sections are those of the project's physics notes.
+
+pub mod config;
+pub mod error;
+pub mod fft;
+pub mod road;
+pub mod seeds;
+pub mod stats;
+pub mod wind;
+
+pub use config::{Bridge, Campaign, CampaignSources};
+pub use error::{ConfigError, InputError};

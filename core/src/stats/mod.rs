@@ -1,0 +1,52 @@
+//! Statistics used to check generated records against their targets: Welch spectral estimates,
+//! co-coherence, moments and table interpolation.
+
+pub mod welch;
+
+pub use welch::{band_mean, welch_cross, welch_psd, CrossSpectrum};
+
+/// Linear interpolation in a table of `[x, y]` points sorted by x; constant beyond the ends.
+pub fn interp_linear_table(points: &[[f64; 2]], x: f64) -> f64 {
+    match points {
+        [] => f64::NAN,
+        [p] => p[1],
+        _ => {
+            if x <= points[0][0] {
+                return points[0][1];
+            }
+            let last = points[points.len() - 1];
+            if x >= last[0] {
+                return last[1];
+            }
+            let i = points.partition_point(|p| p[0] <= x) - 1;
+            let (a, b) = (points[i], points[i + 1]);
+            a[1] + (x - a[0]) / (b[0] - a[0]) * (b[1] - a[1])
+        }
+    }
+}
+
+/// Mean and (population) variance.
+pub fn mean_variance(x: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let (mut n, mut s) = (0usize, 0.0);
+    for v in x.clone() {
+        n += 1;
+        s += v;
+    }
+    let m = s / n as f64;
+    let v = x.map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64;
+    (m, v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_interpolation() {
+        let t = [[0.0, 1.0], [1.0, 3.0], [3.0, 4.0]];
+        assert_eq!(interp_linear_table(&t, -1.0), 1.0);
+        assert_eq!(interp_linear_table(&t, 0.5), 2.0);
+        assert_eq!(interp_linear_table(&t, 2.0), 3.5);
+        assert_eq!(interp_linear_table(&t, 9.0), 4.0);
+    }
+}
