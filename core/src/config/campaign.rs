@@ -361,7 +361,7 @@ fn validate_wind(file: &str, w: &WindSettings) -> Result<(), ConfigError> {
         nyquist * 0.999,
     )?;
     let n = 1.0 / (w.df_hz * w.dt_s);
-    if (n - n.round()).abs() > 1e-6 * n {
+    if (n - n.round()).abs() > 1e-6 {
         return Err(ConfigError::invalid(
             file,
             "wind.df_hz",
@@ -408,7 +408,7 @@ fn validate_road(file: &str, r: &RoadSettings) -> Result<(), ConfigError> {
     check_range(file, "road.n_max", r.n_max, r.n_min + r.dn, 100.0)?;
     check_range(file, "road.dx_m", r.dx_m, 1e-4, 0.5 / r.n_max * 0.999_999)?;
     let n = 1.0 / (r.dn * r.dx_m);
-    if (n - n.round()).abs() > 1e-6 * n {
+    if (n - n.round()).abs() > 1e-6 {
         return Err(ConfigError::invalid(
             file,
             "road.dx_m",

@@ -1,6 +1,7 @@
 //! Statistics used to check generated records against their targets: Welch spectral estimates,
 //! co-coherence, moments and table interpolation.
 
+pub mod report;
 pub mod welch;
 
 pub use welch::{band_mean, welch_cross, welch_psd, CrossSpectrum};

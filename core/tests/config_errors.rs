@@ -1,0 +1,99 @@
+//! Invalid campaign and bridge files are refused with errors that name the file, the key and what is
+//! allowed.
+
+mod common;
+
+use common::SMALL_BRIDGE;
+use wvbi_core::{Campaign, ConfigError};
+
+fn campaign(text: &str) -> Result<Campaign, ConfigError> {
+    Campaign::from_texts("bad.toml", text, "small.toml", SMALL_BRIDGE)
+}
+
+fn err_text(r: Result<Campaign, ConfigError>) -> String {
+    r.expect_err("must be refused").to_string()
+}
+
+const HEAD: &str = "name = \"x\"\nseed = 1\nbridge = \"small.toml\"\n";
+
+#[test]
+fn unknown_key_is_named_with_the_allowed_keys() {
+    let e = err_text(campaign(&format!("{HEAD}[wind]\nfmax_hz = 4.0\n")));
+    assert!(e.starts_with("bad.toml:"), "{e}");
+    assert!(e.contains("fmax_hz") && e.contains("f_max_hz"), "{e}");
+}
+
+#[test]
+fn bad_enum_value_lists_the_variants() {
+    let e = err_text(campaign(&format!("{HEAD}[road]\nclass = \"Z\"\n")));
+    assert!(e.contains("class") || e.contains("Z"), "{e}");
+    assert!(e.contains("`A`") && e.contains("`H`"), "{e}");
+    let e = err_text(campaign(&format!("{HEAD}[wind]\nvariance = \"exact\"\n")));
+    assert!(e.contains("discrete") && e.contains("nominal"), "{e}");
+}
+
+#[test]
+fn out_of_range_values_name_key_and_range() {
+    let e = err_text(campaign(&format!("{HEAD}[wind]\nf_max_hz = 80.0\n")));
+    assert!(e.contains("wind.f_max_hz") && e.contains("allowed"), "{e}");
+    let e = err_text(campaign(&format!("{HEAD}[road]\ndx_m = 0.05\n")));
+    assert!(e.contains("road.dx_m"), "{e}");
+    let e = err_text(campaign(&format!("{HEAD}[wind]\ndf_hz = 0.0013\n")));
+    assert!(e.contains("wind.df_hz"), "{e}");
+    let e = err_text(campaign(&format!("{HEAD}[road]\ncoherence = \"table\"\n")));
+    assert!(e.contains("road.coherence_table"), "{e}");
+}
+
+#[test]
+fn missing_required_key() {
+    let e = err_text(campaign("name = \"x\"\nbridge = \"small.toml\"\n"));
+    assert!(e.contains("seed"), "{e}");
+}
+
+#[test]
+fn bridge_errors_name_the_bridge_file() {
+    let bad = SMALL_BRIDGE.replace(
+        "to_m = 180.0, intervals = 12",
+        "to_m = 170.0, intervals = 12",
+    );
+    let e = Campaign::from_texts("c.toml", HEAD, "small.toml", &bad)
+        .expect_err("gap")
+        .to_string();
+    assert!(
+        e.starts_with("small.toml:") && e.contains("wind_nodes"),
+        "{e}"
+    );
+    let bad = SMALL_BRIDGE.replacen("girder = \"south\"", "girder = \"middle\"", 1);
+    let e = Campaign::from_texts("c.toml", HEAD, "small.toml", &bad)
+        .expect_err("girder")
+        .to_string();
+    assert!(
+        e.contains("lanes[0].girder") && e.contains("south, north"),
+        "{e}"
+    );
+    let bad = SMALL_BRIDGE.replace("kind = \"parabola\"", "kind = \"spline\"");
+    let e = Campaign::from_texts("c.toml", HEAD, "small.toml", &bad)
+        .expect_err("kind")
+        .to_string();
+    assert!(e.contains("parabola") && e.contains("table"), "{e}");
+}
+
+#[test]
+fn paper_files_parse_with_the_paper_layout() {
+    let c = common::paper_campaign();
+    assert_eq!(c.bridge.deck_node_count(), 110);
+    assert_eq!(c.bridge.wind_points.len(), 124);
+    assert!((c.bridge.length - 1287.0).abs() < 1e-9);
+    assert_eq!(c.bridge.pier_x.len(), 19);
+    assert!((c.bridge.deck_height(1287.0) - 29.5).abs() < 1e-9);
+    assert!((c.bridge.deck_height(614.0) - 48.1).abs() < 1e-9);
+    let lowest = c
+        .bridge
+        .wind_points
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::INFINITY, f64::min);
+    assert!((lowest - 29.5).abs() < 1e-9);
+    assert_eq!(c.spec.wind, wvbi_core::config::WindSettings::default());
+    assert_eq!(c.spec.road, wvbi_core::config::RoadSettings::default());
+}
