@@ -339,7 +339,7 @@ impl Bridge {
             x: length + o,
             z: z_east,
         }));
-        if let Some(p) = pts.iter().find(|p| !(p.z > 0.5)) {
+        if let Some(p) = pts.iter().find(|p| p.z.is_nan() || p.z <= 0.5) {
             return Err(ConfigError::invalid(
                 file,
                 "deck.height",

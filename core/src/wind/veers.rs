@@ -104,7 +104,7 @@ fn cholesky_packed(a: &mut [f64], n: usize) -> bool {
                 s -= a[rj + m] * a[rk + m];
             }
             if k == j {
-                if !(s > 0.0) {
+                if s.is_nan() || s <= 0.0 {
                     return false;
                 }
                 a[rj + j] = s.sqrt();
