@@ -86,7 +86,7 @@ pub fn welch_cross(x: &[f64], y: &[f64], dt: f64, seg: usize) -> CrossSpectrum {
     }
     let df = 1.0 / (seg as f64 * dt);
     for k in 0..nf {
-        let one_sided = if k == 0 || (seg % 2 == 0 && k == nf - 1) {
+        let one_sided = if k == 0 || (seg.is_multiple_of(2) && k == nf - 1) {
             1.0
         } else {
             2.0
