@@ -10,9 +10,12 @@
 pub mod config;
 pub mod error;
 pub mod fft;
+pub mod modal;
 pub mod road;
 pub mod seeds;
+pub mod solver;
 pub mod stats;
+pub mod vehicle;
 pub mod wind;
 
 pub use config::{Bridge, Campaign, CampaignSources};
