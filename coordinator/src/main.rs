@@ -1,8 +1,10 @@
 //! `wvbi`: the command line of the wind–vehicle–bridge interaction campaign system.
 
 mod bench;
+mod bridge_cmd;
 mod inputs;
 mod npy;
+mod simulate;
 
 use std::path::PathBuf;
 
@@ -36,6 +38,13 @@ enum Command {
         #[command(subcommand)]
         which: InputsCommand,
     },
+    /// Build or inspect a bridge's modal model.
+    Bridge {
+        #[command(subcommand)]
+        which: BridgeCommand,
+    },
+    /// One crossing with its time histories. Validation form (no wind): --bridge, --vehicle FILE.
+    Simulate(SimulateArgs),
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -99,6 +108,48 @@ enum InputsCommand {
         #[arg(long)]
         stats: bool,
     },
+}
+
+#[derive(Subcommand)]
+enum BridgeCommand {
+    /// Build the modal model of a bridge file (or convert a modal folder) into a native .json file.
+    Build {
+        file: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Print each mode: frequency, damping, kind, girder and where it peaks.
+    Info { modes: PathBuf },
+}
+
+#[derive(clap::Args)]
+struct SimulateArgs {
+    /// Modal folder (MDyn/ABAQUS text files), native .json modal file, or bridge .toml.
+    #[arg(long)]
+    bridge: PathBuf,
+    /// Vehicle TOML file.
+    #[arg(long)]
+    vehicle: PathBuf,
+    #[arg(long, conflicts_with = "speed_mph")]
+    speed_kmh: Option<f64>,
+    #[arg(long)]
+    speed_mph: Option<f64>,
+    /// `flat` or a file with columns x, z [, z of the second track] in metres.
+    #[arg(long, default_value = "flat")]
+    road: String,
+    /// Time step, s.
+    #[arg(long, default_value_t = 0.01)]
+    dt: f64,
+    /// Deck x of the vehicle centroid at t = 0, m (default: the start of the deck).
+    #[arg(long)]
+    start_x: Option<f64>,
+    /// Deck x of probes whose displacement is recorded, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    probe_x: Vec<String>,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long)]
+    summary_json: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -181,6 +232,40 @@ fn run(cli: Cli) -> Result<()> {
             out,
             stats,
         }),
+        Command::Bridge {
+            which: BridgeCommand::Build { file, out },
+        } => bridge_cmd::build(&file, &out),
+        Command::Bridge {
+            which: BridgeCommand::Info { modes },
+        } => bridge_cmd::info(&modes),
+        Command::Simulate(a) => {
+            let speed_mps = match (a.speed_kmh, a.speed_mph) {
+                (Some(k), None) => k / 3.6,
+                (None, Some(m)) => m * 0.447_04,
+                _ => anyhow::bail!("give the driving speed with --speed-kmh or --speed-mph"),
+            };
+            let probes = a
+                .probe_x
+                .iter()
+                .map(|p| {
+                    p.parse::<f64>()
+                        .map_err(|_| anyhow::anyhow!("--probe-x `{p}`: not a number"))
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            let bridge_start = bridge_cmd::load_modal(&a.bridge)?.girders[0].x[0];
+            simulate::validation(&simulate::ValidationArgs {
+                bridge: a.bridge,
+                vehicle: a.vehicle,
+                speed_mps,
+                road: (a.road != "flat").then(|| PathBuf::from(&a.road)),
+                dt: a.dt,
+                start_x: a.start_x.unwrap_or(bridge_start),
+                probes,
+                probe_names: a.probe_x,
+                out: a.out,
+                summary: a.summary_json,
+            })
+        }
         Command::Bench {
             which:
                 BenchCommand::Inputs {

@@ -40,3 +40,68 @@ pub fn simply_supported(
         shapes: vec![shapes],
     }
 }
+
+/// A bridge file describing a simply supported beam (for validation and quick checks):
+///
+/// ```toml
+/// name = "yang-yau"
+/// [simply_supported]
+/// span_m = 25.0
+/// ei_n_m2 = 8.323e9
+/// mass_kg_m = 2303.0
+/// modes = 5
+/// damping = 0.0      # ratio, default 0
+/// nodes = 201        # default 201
+/// ```
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamFile {
+    pub name: String,
+    pub simply_supported: BeamSpec,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamSpec {
+    pub span_m: f64,
+    pub ei_n_m2: f64,
+    pub mass_kg_m: f64,
+    pub modes: usize,
+    #[serde(default)]
+    pub damping: f64,
+    #[serde(default = "default_nodes")]
+    pub nodes: usize,
+}
+
+fn default_nodes() -> usize {
+    201
+}
+
+impl BeamFile {
+    /// Parses a beam file and builds its analytic modes.
+    pub fn parse(file: &str, text: &str) -> Result<ModalModel, crate::ConfigError> {
+        let b: BeamFile = crate::config::parse_toml(file, text)?;
+        let s = &b.simply_supported;
+        crate::config::check_range(file, "simply_supported.span_m", s.span_m, 1e-3, 1e5)?;
+        crate::config::check_range(file, "simply_supported.ei_n_m2", s.ei_n_m2, 1e-3, 1e20)?;
+        crate::config::check_range(file, "simply_supported.mass_kg_m", s.mass_kg_m, 1e-6, 1e9)?;
+        crate::config::check_range(file, "simply_supported.damping", s.damping, 0.0, 0.99)?;
+        if s.modes == 0 || s.modes > 500 || s.nodes < 3 {
+            return Err(crate::ConfigError::invalid(
+                file,
+                "simply_supported",
+                "needs 1 ≤ modes ≤ 500 and nodes ≥ 3",
+            ));
+        }
+        let mut m = simply_supported(
+            s.span_m,
+            s.ei_n_m2,
+            s.mass_kg_m,
+            s.modes,
+            s.damping,
+            s.nodes,
+        );
+        m.name = b.name;
+        Ok(m)
+    }
+}

@@ -143,10 +143,11 @@ pub enum AccidentMode {
 /// What one simulation returns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobResult {
-    pub eta_o: Maximum,
-    pub eta_s: Maximum,
-    pub eta_y: Maximum,
-    pub eta_g: Maximum,
+    /// Time maxima of the accident ratios; `None` for vehicles without four wheels and aerodynamics.
+    pub eta_o: Option<Maximum>,
+    pub eta_s: Option<Maximum>,
+    pub eta_y: Option<Maximum>,
+    pub eta_g: Option<Maximum>,
     pub governing: Option<AccidentMode>,
     pub steps: usize,
     pub dof: usize,
@@ -664,11 +665,12 @@ pub fn simulate(
             }
         }
     }
+    let some = |m: Maximum| four_wheel.then_some(m);
     JobResult {
-        eta_o: eo,
-        eta_s: es,
-        eta_y: ey,
-        eta_g: eg,
+        eta_o: some(eo),
+        eta_s: some(es),
+        eta_y: some(ey),
+        eta_g: some(eg),
         governing,
         steps: n_steps,
         dof: nm + nv,
