@@ -415,6 +415,7 @@ fn halving_the_step_barely_changes_the_response() {
         (a.eta_y, b.eta_y, "η_y"),
         (a.eta_g, b.eta_g, "η_G"),
     ] {
+        let (x, y) = (x.unwrap(), y.unwrap());
         assert!(
             (x.value / y.value - 1.0).abs() < 0.01,
             "{name}: {} (Δt = 0.01) vs {} (Δt = 0.005)",
