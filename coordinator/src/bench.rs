@@ -146,3 +146,85 @@ pub fn inputs(c: &Campaign, records: usize, json_out: bool) -> Result<()> {
     }
     Ok(())
 }
+
+/// `wvbi bench simulate`: one simulation of the paper case (reference bridge with all its modes
+/// ≤ 5 Hz, vehicle 1, β = 110°, Lane 4, U_3s = 28.16 m/s, wind and road inputs) at 50 and 20 mph on one
+/// thread, excluding record generation; the median of `repeats` runs each.
+pub fn simulate(c: &Campaign, repeats: usize, json_out: bool) -> Result<()> {
+    use wvbi_core::job;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let result = pool.install(|| -> Result<serde_json::Value> {
+        let (beta, lane, u3s, vehicle) = (110.0, 4, 28.16, "vehicle1");
+        let t = Instant::now();
+        let modal = job::campaign_modal_model(c).map_err(anyhow::Error::msg)?;
+        let modal_s = t.elapsed().as_secs_f64();
+        let veh = c.vehicle(vehicle)?;
+        let model = job::wind_model(c, beta, u3s)?;
+        let slow = 20.0 * 0.447_04;
+        let samples = job::samples_for(c, slow);
+        let t = Instant::now();
+        let inputs = job::record_inputs(c, &model, &modal, beta, u3s, 0, samples);
+        let record_s = t.elapsed().as_secs_f64();
+        let road = job::road_record(c, c.spec.numerics.kernels, veh.model.track_distance, 0);
+        let mut out = serde_json::Map::new();
+        for mph in [50.0, 20.0] {
+            let j = job::Job {
+                scenario: job::Scenario {
+                    beta_deg: beta,
+                    lane,
+                    u3s,
+                    vehicle: vehicle.into(),
+                },
+                record: 0,
+                speed: mph * 0.447_04,
+            };
+            let mut times = Vec::new();
+            let mut last = None;
+            for _ in 0..repeats {
+                let t = Instant::now();
+                let r = job::simulate(c, &modal, &j, &inputs, &road, &[], None)?;
+                times.push(t.elapsed().as_secs_f64());
+                last = Some(r);
+            }
+            let r = last.ok_or_else(|| anyhow::anyhow!("no run"))?;
+            let ms = median(times) * 1e3;
+            out.insert(format!("ms_per_simulation_{}mph", mph as u32), ms.into());
+            out.insert(format!("steps_{}mph", mph as u32), r.steps.into());
+            out.insert(
+                format!("eta_g_{}mph", mph as u32),
+                r.eta_g.map_or(f64::NAN, |m| m.value).into(),
+            );
+            if mph == 50.0 {
+                out.insert("steps_per_s".into(), (r.steps as f64 / (ms / 1e3)).into());
+                out.insert("modes".into(), r.modes.into());
+                out.insert("dof".into(), r.dof.into());
+            }
+        }
+        out.insert("modal_model_s".into(), modal_s.into());
+        out.insert("record_inputs_s".into(), record_s.into());
+        out.insert("repeats".into(), repeats.into());
+        Ok(serde_json::Value::Object(out))
+    })?;
+    if json_out {
+        println!("{}", serde_json::to_string(&result)?);
+    } else {
+        let g = |k: &str| result[k].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "wvbi bench simulate — paper case (β = 110°, Lane 4, 28.16 m/s, vehicle 1), one thread"
+        );
+        println!("  modes {}, DOF {}", result["modes"], result["dof"]);
+        println!(
+            "  50 mph: {:>8.2} ms per simulation, {} steps (target ≤ 20 ms)",
+            g("ms_per_simulation_50mph"),
+            result["steps_50mph"]
+        );
+        println!(
+            "  20 mph: {:>8.2} ms per simulation, {} steps",
+            g("ms_per_simulation_20mph"),
+            result["steps_20mph"]
+        );
+        println!("  {:.0} steps/s", g("steps_per_s"));
+        println!("  (not timed above) modal model {:.2} s, one record's wind inputs and deck loads {:.2} s", g("modal_model_s"), g("record_inputs_s"));
+    }
+    Ok(())
+}

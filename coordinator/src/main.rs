@@ -11,11 +11,6 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use wvbi_core::wind::Frame;
-use wvbi_core::Campaign;
-
-/// The paper's campaign, embedded so that benchmarks run anywhere.
-const PAPER_CAMPAIGN: &str = include_str!("../../examples/paper.toml");
-const ORWELL_BRIDGE: &str = include_str!("../../examples/orwell.toml");
 
 #[derive(Parser)]
 #[command(
@@ -124,36 +119,64 @@ enum BridgeCommand {
 
 #[derive(clap::Args)]
 struct SimulateArgs {
-    /// Modal folder (MDyn/ABAQUS text files), native .json modal file, or bridge .toml.
+    /// Campaign form: the campaign file (wind, road and vehicles from its seeds).
+    #[arg(long, conflicts_with = "bridge")]
+    campaign: Option<PathBuf>,
+    /// Wind angle β, degrees (campaign form).
+    #[arg(long, requires = "campaign")]
+    beta: Option<f64>,
+    /// Lane (campaign form).
+    #[arg(long, requires = "campaign")]
+    lane: Option<u32>,
+    /// Nominal U_3s gust level, m/s (campaign form).
+    #[arg(long, requires = "campaign")]
+    gust: Option<f64>,
+    /// Record index (campaign form).
+    #[arg(long, requires = "campaign")]
+    record: Option<u64>,
+    /// Validation form (no wind): a modal folder (MDyn/ABAQUS text files), native .json modal file, or
+    /// bridge .toml.
     #[arg(long)]
-    bridge: PathBuf,
-    /// Vehicle TOML file.
+    bridge: Option<PathBuf>,
+    /// A vehicle of the campaign by name (campaign form), or a vehicle TOML file (validation form).
     #[arg(long)]
-    vehicle: PathBuf,
+    vehicle: String,
     #[arg(long, conflicts_with = "speed_mph")]
     speed_kmh: Option<f64>,
     #[arg(long)]
     speed_mph: Option<f64>,
-    /// `flat` or a file with columns x, z [, z of the second track] in metres.
+    /// Validation form: `flat` or a file with columns x, z [, z of the second track] in metres.
     #[arg(long, default_value = "flat")]
     road: String,
-    /// Time step, s.
+    /// Validation form: time step, s (the campaign form uses [solver] dt_s).
     #[arg(long, default_value_t = 0.01)]
     dt: f64,
-    /// Deck x of the vehicle centroid at t = 0, m (default: the start of the deck).
+    /// Validation form: deck x of the vehicle centroid at t = 0, m (default: the start of the deck).
     #[arg(long)]
     start_x: Option<f64>,
     /// Deck x of probes whose displacement is recorded, comma-separated.
     #[arg(long, value_delimiter = ',')]
     probe_x: Vec<String>,
+    /// Time histories as CSV (required in the validation form).
     #[arg(long)]
-    out: PathBuf,
+    out: Option<PathBuf>,
     #[arg(long)]
     summary_json: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// One simulation of the paper case at 50 and 20 mph on one thread.
+    Simulate {
+        /// Campaign file (default: the embedded examples/paper.toml).
+        #[arg(long)]
+        campaign: Option<PathBuf>,
+        /// Runs per speed (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Stochastic inputs of the paper's case on one thread.
     Inputs {
         /// Campaign file (default: the embedded examples/paper.toml).
@@ -252,19 +275,59 @@ fn run(cli: Cli) -> Result<()> {
                         .map_err(|_| anyhow::anyhow!("--probe-x `{p}`: not a number"))
                 })
                 .collect::<Result<Vec<f64>>>()?;
-            let bridge_start = bridge_cmd::load_modal(&a.bridge)?.girders[0].x[0];
+            if let Some(campaign) = a.campaign {
+                let (Some(beta), Some(lane), Some(gust), Some(record)) =
+                    (a.beta, a.lane, a.gust, a.record)
+                else {
+                    anyhow::bail!("the campaign form needs --beta, --lane, --gust and --record");
+                };
+                return simulate::campaign(&simulate::CampaignArgs {
+                    campaign,
+                    beta,
+                    lane,
+                    gust,
+                    record,
+                    vehicle: a.vehicle,
+                    speed_mps,
+                    probes,
+                    probe_names: a.probe_x,
+                    out: a.out,
+                    summary: a.summary_json,
+                });
+            }
+            let Some(bridge) = a.bridge else {
+                anyhow::bail!("give --campaign (campaign form) or --bridge (validation form)")
+            };
+            let Some(out) = a.out else {
+                anyhow::bail!("the validation form needs --out HIST.csv")
+            };
+            let bridge_start = bridge_cmd::load_modal(&bridge)?.girders[0].x[0];
             simulate::validation(&simulate::ValidationArgs {
-                bridge: a.bridge,
-                vehicle: a.vehicle,
+                bridge,
+                vehicle: PathBuf::from(a.vehicle),
                 speed_mps,
                 road: (a.road != "flat").then(|| PathBuf::from(&a.road)),
                 dt: a.dt,
                 start_x: a.start_x.unwrap_or(bridge_start),
                 probes,
                 probe_names: a.probe_x,
-                out: a.out,
+                out,
                 summary: a.summary_json,
             })
+        }
+        Command::Bench {
+            which:
+                BenchCommand::Simulate {
+                    campaign,
+                    repeats,
+                    json,
+                },
+        } => {
+            let c = match campaign {
+                Some(p) => inputs::load_campaign(&p)?,
+                None => wvbi_core::CampaignSources::embedded_paper().build()?,
+            };
+            bench::simulate(&c, repeats.max(1), json)
         }
         Command::Bench {
             which:
@@ -276,12 +339,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let c = match campaign {
                 Some(p) => inputs::load_campaign(&p)?,
-                None => Campaign::from_texts(
-                    "examples/paper.toml",
-                    PAPER_CAMPAIGN,
-                    "examples/orwell.toml",
-                    ORWELL_BRIDGE,
-                )?,
+                None => wvbi_core::CampaignSources::embedded_paper().build()?,
             };
             bench::inputs(&c, records.max(1), json)
         }

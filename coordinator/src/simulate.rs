@@ -119,6 +119,8 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
         end_s,
         road,
         probes: &a.probes.iter().map(|p| p - g.x[0]).collect::<Vec<f64>>(),
+        aeroelastic: None,
+        initial_modes: None,
         settings: SolverSettings {
             dt_s: a.dt,
             ..Default::default()
@@ -128,25 +130,7 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let r = simulate(&crossing, &NoForcing, Some(&mut h));
     let wall = t0.elapsed().as_secs_f64();
-    // Probe columns are named as given on the command line.
-    for (i, name) in a.probe_names.iter().enumerate() {
-        if let Some(c) = h
-            .columns
-            .iter_mut()
-            .filter(|c| c.starts_with("uz_at_"))
-            .nth(i)
-        {
-            *c = format!("uz_at_{name}");
-        }
-        if let Some(c) = h
-            .columns
-            .iter_mut()
-            .filter(|c| c.starts_with("uy_at_"))
-            .nth(i)
-        {
-            *c = format!("uy_at_{name}");
-        }
-    }
+    rename_probes(&mut h, &a.probe_names);
     write_history(&a.out, &h)?;
     println!(
         "wrote {} ({} steps, {} modes, {} vehicle DOF) in {:.3} s",
@@ -191,4 +175,110 @@ pub fn summary(r: &wvbi_core::solver::JobResult, h: &History, wall_s: f64) -> se
         "eta_o": r.eta_o, "eta_s": r.eta_s, "eta_y": r.eta_y, "eta_g": r.eta_g, "governing": r.governing,
         "maxima": maxima, "steps": r.steps, "modes": r.modes, "dof": r.dof, "wall_time_s": wall_s,
     })
+}
+
+/// Names the probe columns as the positions were written on the command line.
+fn rename_probes(h: &mut History, names: &[String]) {
+    for (i, name) in names.iter().enumerate() {
+        if let Some(c) = h
+            .columns
+            .iter_mut()
+            .filter(|c| c.starts_with("uz_at_"))
+            .nth(i)
+        {
+            *c = format!("uz_at_{name}");
+        }
+        if let Some(c) = h
+            .columns
+            .iter_mut()
+            .filter(|c| c.starts_with("uy_at_"))
+            .nth(i)
+        {
+            *c = format!("uy_at_{name}");
+        }
+    }
+}
+
+/// Options of the campaign form.
+pub struct CampaignArgs {
+    pub campaign: PathBuf,
+    pub beta: f64,
+    pub lane: u32,
+    pub gust: f64,
+    pub record: u64,
+    pub vehicle: String,
+    pub speed_mps: f64,
+    pub probes: Vec<f64>,
+    pub probe_names: Vec<String>,
+    pub out: Option<PathBuf>,
+    pub summary: Option<PathBuf>,
+}
+
+/// One paper simulation: the campaign's wind, road and vehicle for (β, lane, gust, record, speed).
+pub fn campaign(a: &CampaignArgs) -> Result<()> {
+    use wvbi_core::job;
+    anyhow::ensure!(
+        a.speed_mps > 0.0 && a.speed_mps < 150.0,
+        "speed {} m/s: allowed 0 to 150 m/s",
+        a.speed_mps
+    );
+    let c = crate::inputs::load_campaign(&a.campaign)?;
+    c.bridge.lane(a.lane)?;
+    let veh = c.vehicle(&a.vehicle)?;
+    let t0 = std::time::Instant::now();
+    let modal = job::campaign_modal_model(&c).map_err(anyhow::Error::msg)?;
+    let t_modal = t0.elapsed().as_secs_f64();
+    let model = job::wind_model(&c, a.beta, a.gust)?;
+    let samples = job::samples_for(&c, a.speed_mps);
+    let inputs = job::record_inputs(&c, &model, &modal, a.beta, a.gust, a.record, samples);
+    let road = job::road_record(
+        &c,
+        c.spec.numerics.kernels,
+        veh.model.track_distance,
+        a.record,
+    );
+    let t_inputs = t0.elapsed().as_secs_f64() - t_modal;
+    let j = job::Job {
+        scenario: job::Scenario {
+            beta_deg: a.beta,
+            lane: a.lane,
+            u3s: a.gust,
+            vehicle: a.vehicle.clone(),
+        },
+        record: a.record,
+        speed: a.speed_mps,
+    };
+    let mut h = History::default();
+    let t1 = std::time::Instant::now();
+    let r = job::simulate(&c, &modal, &j, &inputs, &road, &a.probes, Some(&mut h))?;
+    let wall = t1.elapsed().as_secs_f64();
+    rename_probes(&mut h, &a.probe_names);
+    if let Some(out) = &a.out {
+        write_history(out, &h)?;
+    }
+    let show = |m: Option<wvbi_core::solver::Maximum>| {
+        m.map_or("-".to_string(), |m| {
+            format!("{:.4} (t = {:.2} s, x = {:.1} m)", m.value, m.time_s, m.x_m)
+        })
+    };
+    println!(
+        "β = {}°, lane {}, U_3s = {} m/s (U_b = {:.2}, measured U_3s {:.2}), {}, {:.2} km/h, record {}: {} steps, {} modes",
+        a.beta, a.lane, a.gust, inputs.u_b, inputs.wind.u3s_measured, a.vehicle, a.speed_mps * 3.6, a.record, r.steps, r.modes
+    );
+    println!("  eta_o {}", show(r.eta_o));
+    println!("  eta_s {}", show(r.eta_s));
+    println!("  eta_y {}", show(r.eta_y));
+    println!("  eta_G {}  governed by {:?}", show(r.eta_g), r.governing);
+    println!(
+        "  modal model {:.2} s, inputs {:.2} s, simulation {:.3} s",
+        t_modal, t_inputs, wall
+    );
+    if let Some(p) = &a.summary {
+        let mut s = summary(&r, &h, wall);
+        s["record_seed"] = serde_json::json!(inputs.record_seed);
+        s["road_seed"] = serde_json::json!(road.record_seed);
+        s["u_3s_measured"] = serde_json::json!(inputs.wind.u3s_measured);
+        write_json(p, &s)?;
+    }
+    Ok(())
 }

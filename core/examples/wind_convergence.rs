@@ -9,16 +9,11 @@
 //! from the finest setting over the first 180 s (the slowest crossing) relative to σ.
 
 use wvbi_core::wind::{reference_speed, Frame, WindField, WindModel};
-use wvbi_core::Campaign;
 
 fn main() {
-    let base = Campaign::from_texts(
-        "paper.toml",
-        include_str!("../../examples/paper.toml"),
-        "orwell.toml",
-        include_str!("../../examples/orwell.toml"),
-    )
-    .expect("paper campaign");
+    let base = wvbi_core::CampaignSources::embedded_paper()
+        .build()
+        .expect("paper campaign");
     let u_b = reference_speed(&base.spec.wind, 28.16).expect("gust");
     let n_keep = 18_000;
     let mid = base

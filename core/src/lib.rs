@@ -10,6 +10,8 @@
 pub mod config;
 pub mod error;
 pub mod fft;
+pub mod job;
+pub mod loads;
 pub mod modal;
 pub mod road;
 pub mod seeds;

@@ -44,13 +44,9 @@ pub fn small_campaign(extra: &str) -> Campaign {
 }
 
 pub fn paper_campaign() -> Campaign {
-    Campaign::from_texts(
-        "examples/paper.toml",
-        include_str!("../../examples/paper.toml"),
-        "examples/orwell.toml",
-        include_str!("../../examples/orwell.toml"),
-    )
-    .expect("paper campaign parses")
+    wvbi_core::CampaignSources::embedded_paper()
+        .build()
+        .expect("paper campaign parses")
 }
 
 /// FNV-1a over the bits of a slice: a stable fingerprint for determinism tests.

@@ -63,6 +63,8 @@ fn moving_force_matches_fryba_dynamic_amplification() {
             end_s: v * t_end,
             road: Road::Flat,
             probes: &[l / 2.0],
+            aeroelastic: None,
+            initial_modes: None,
             settings: SolverSettings {
                 dt_s: dt,
                 ..Default::default()
@@ -193,6 +195,8 @@ fn sprung_mass_matches_an_independent_fine_step_solution() {
         end_s: l,
         road: Road::Flat,
         probes: &[12.5],
+        aeroelastic: None,
+        initial_modes: None,
         settings: SolverSettings {
             dt_s: 5e-4,
             ..Default::default()
@@ -321,6 +325,8 @@ fn thirteen_dof_crossing_symmetry_and_settled_side_force() {
             leeward: &z,
         },
         probes: &[30.0],
+        aeroelastic: None,
+        initial_modes: None,
         settings: SolverSettings::default(),
     };
     // Torsion-free beam modes: the deck under both tracks moves alike.
@@ -395,6 +401,8 @@ fn halving_the_step_barely_changes_the_response() {
                 leeward: &zl,
             },
             probes: &[],
+            aeroelastic: None,
+            initial_modes: None,
             settings: SolverSettings {
                 dt_s: dt,
                 ..Default::default()

@@ -275,6 +275,14 @@ fn bad_campaign_is_refused_and_writes_nothing() {
         dir.path().join("orwell.toml"),
     )
     .unwrap();
+    std::fs::create_dir(dir.path().join("vehicles")).unwrap();
+    for v in ["vehicle1.toml", "vehicle2.toml"] {
+        std::fs::copy(
+            root().join("examples/vehicles").join(v),
+            dir.path().join("vehicles").join(v),
+        )
+        .unwrap();
+    }
     let out = dir.path().join("x.npy");
     let o = run(&[
         "inputs",
@@ -314,5 +322,9 @@ fn bad_campaign_is_refused_and_writes_nothing() {
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
-    assert_eq!(names.len(), 2, "only the two input files remain: {names:?}");
+    assert_eq!(
+        names.len(),
+        3,
+        "only the input files (campaign, bridge, vehicles folder) remain: {names:?}"
+    );
 }

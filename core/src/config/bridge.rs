@@ -20,6 +20,10 @@ pub struct BridgeSpec {
     pub girders: Vec<GirderSpec>,
     pub lanes: Vec<LaneSpec>,
     pub wind_nodes: WindNodeSpec,
+    /// Structural properties for the project's FE model of the deck (`modal::fe`); defaults to the
+    /// reference bridge's when absent.
+    #[serde(default)]
+    pub structure: Option<crate::modal::fe::StructureSpec>,
 }
 
 /// The deck: spans from the west abutment eastwards and the height profile.

@@ -22,6 +22,10 @@ pub struct CampaignSpec {
     pub wind: WindSettings,
     #[serde(default)]
     pub road: RoadSettings,
+    #[serde(default)]
+    pub solver: super::solver::SolverSection,
+    #[serde(default)]
+    pub vehicles: Vec<super::solver::VehicleEntry>,
 }
 
 /// Settings that affect how numbers are computed, not what is computed.
@@ -228,6 +232,26 @@ impl CampaignSpec {
     }
 }
 
+/// A vehicle of the campaign, parsed, with its coefficient tables.
+#[derive(Debug, Clone)]
+pub struct CampaignVehicle {
+    pub name: String,
+    pub file: crate::vehicle::VehicleFile,
+    pub model: crate::vehicle::VehicleModel,
+    pub aero: crate::loads::VehicleCoefficients,
+    pub lane_aero: Vec<(u32, crate::loads::VehicleCoefficients)>,
+}
+
+impl CampaignVehicle {
+    /// The coefficient table for a lane.
+    pub fn aero_for(&self, lane: u32) -> &crate::loads::VehicleCoefficients {
+        self.lane_aero
+            .iter()
+            .find(|(l, _)| *l == lane)
+            .map_or(&self.aero, |(_, t)| t)
+    }
+}
+
 /// A validated campaign with its bridge and tables.
 #[derive(Debug, Clone)]
 pub struct Campaign {
@@ -235,6 +259,10 @@ pub struct Campaign {
     pub bridge: Bridge,
     /// (n, γ) points of a user coherence table, when `road.coherence = "table"`.
     pub road_coherence_table: Vec<(f64, f64)>,
+    pub vehicles: Vec<CampaignVehicle>,
+    pub deck_coefficients: crate::loads::DeckCoefficients,
+    /// The text of `solver.modal_model`, when given.
+    pub modal_model_text: Option<(String, String)>,
 }
 
 impl Campaign {
@@ -276,11 +304,118 @@ impl Campaign {
             }
             _ => Vec::new(),
         };
+        let table = |name: &str| -> Result<&str, ConfigError> {
+            src.tables
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, s)| s.as_str())
+                .ok_or_else(|| ConfigError::Io {
+                    file: name.to_string(),
+                    message: "file not provided".into(),
+                })
+        };
+        let sv = &spec.solver;
+        check_range(file, "solver.dt_s", sv.dt_s, 1e-5, 0.1)?;
+        check_range(file, "solver.newmark_beta", sv.newmark_beta, 0.0, 0.5)?;
+        check_range(file, "solver.newmark_gamma", sv.newmark_gamma, 0.5, 1.0)?;
+        check_range(file, "solver.friction", sv.friction, 1e-3, 2.0)?;
+        check_range(
+            file,
+            "solver.air_density_kg_m3",
+            sv.air_density_kg_m3,
+            0.5,
+            2.0,
+        )?;
+        check_range(file, "solver.m1", sv.m1, -2.0, 2.0)?;
+        check_range(file, "solver.mode_cap_hz", sv.mode_cap_hz, 0.01, 100.0)?;
+        check_range(file, "solver.tyre_patch_m", sv.tyre_patch_m, 0.0, 2.0)?;
+        check_range(
+            file,
+            "solver.aeroelastic_coupling_threshold",
+            sv.aeroelastic_coupling_threshold,
+            0.0,
+            1e6,
+        )?;
+        let deck_coefficients = match &sv.deck_coefficients {
+            Some(t) => crate::loads::DeckCoefficients::parse(t, table(t)?).map_err(|m| {
+                ConfigError::Parse {
+                    file: t.clone(),
+                    message: m,
+                }
+            })?,
+            None => crate::loads::DeckCoefficients::generic(),
+        };
+        let modal_model_text = match &sv.modal_model {
+            Some(t) => Some((t.clone(), table(t)?.to_string())),
+            None => None,
+        };
+        let mut vehicles = Vec::new();
+        for (i, v) in spec.vehicles.iter().enumerate() {
+            if vehicles.iter().any(|x: &CampaignVehicle| x.name == v.name) {
+                return Err(ConfigError::invalid(
+                    file,
+                    format!("vehicles[{i}].name"),
+                    format!("`{}` is defined twice", v.name),
+                ));
+            }
+            let vf = crate::vehicle::VehicleFile::parse(&v.file, table(&v.file)?)?;
+            let coeffs = |t: &str| {
+                crate::loads::VehicleCoefficients::parse(t, table(t)?).map_err(|m| {
+                    ConfigError::Parse {
+                        file: t.to_string(),
+                        message: m,
+                    }
+                })
+            };
+            let aero = match &v.aero_table {
+                Some(t) => coeffs(t)?,
+                None => crate::loads::VehicleCoefficients::generic(),
+            };
+            let mut lane_aero = Vec::new();
+            for (k, lt) in v.lane_aero_tables.iter().enumerate() {
+                if bridge.lane(lt.lane).is_err() {
+                    return Err(ConfigError::invalid(
+                        file,
+                        format!("vehicles[{i}].lane_aero_tables[{k}].lane"),
+                        format!("lane {} is not a lane of the bridge", lt.lane),
+                    ));
+                }
+                lane_aero.push((lt.lane, coeffs(&lt.file)?));
+            }
+            let model = vf.model();
+            vehicles.push(CampaignVehicle {
+                name: v.name.clone(),
+                file: vf,
+                model,
+                aero,
+                lane_aero,
+            });
+        }
         Ok(Campaign {
             spec,
             bridge,
             road_coherence_table,
+            vehicles,
+            deck_coefficients,
+            modal_model_text,
         })
+    }
+
+    /// The vehicle with this name, or an error listing the campaign's vehicles.
+    pub fn vehicle(&self, name: &str) -> Result<&CampaignVehicle, crate::error::InputError> {
+        self.vehicles
+            .iter()
+            .find(|v| v.name == name)
+            .ok_or_else(|| crate::error::InputError::OutOfRange {
+                what: "vehicle",
+                value: name.to_string(),
+                allowed: self
+                    .vehicles
+                    .iter()
+                    .map(|v| v.name.clone())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 
     /// Parses a campaign whose texts are given directly (tests and embedded examples).

@@ -3,13 +3,14 @@
 
 pub mod bridge;
 pub mod campaign;
+pub mod solver;
 
 use std::path::{Path, PathBuf};
 
 pub use bridge::{Bridge, BridgeSpec, Direction, Lane, PointKind, WindPoint};
 pub use campaign::{
-    Campaign, CampaignSpec, Kernels, Numerics, RoadClass, RoadCoherenceModel, RoadSettings,
-    Variance, WindSettings,
+    Campaign, CampaignSpec, CampaignVehicle, Kernels, Numerics, RoadClass, RoadCoherenceModel,
+    RoadSettings, Variance, WindSettings,
 };
 
 use crate::error::ConfigError;
@@ -53,8 +54,18 @@ impl CampaignSources {
         let bridge_name = bridge_path.display().to_string();
         let bridge_text = read(&bridge_path)?;
         let mut tables = Vec::new();
-        if let Some(t) = &spec.road.coherence_table {
-            tables.push((t.clone(), read(&resolve(path, t))?));
+        let mut files: Vec<&String> = spec.road.coherence_table.iter().collect();
+        files.extend(spec.solver.deck_coefficients.iter());
+        files.extend(spec.solver.modal_model.iter());
+        for v in &spec.vehicles {
+            files.push(&v.file);
+            files.extend(v.aero_table.iter());
+            files.extend(v.lane_aero_tables.iter().map(|t| &t.file));
+        }
+        for t in files {
+            if !tables.iter().any(|(n, _): &(String, String)| n == t) {
+                tables.push((t.clone(), read(&resolve(path, t))?));
+            }
         }
         Ok(CampaignSources {
             campaign_name,
@@ -98,5 +109,27 @@ pub(crate) fn check_range(
             key,
             format!("{v} is out of range; allowed: {lo} to {hi}"),
         ))
+    }
+}
+
+impl CampaignSources {
+    /// The shipped paper campaign (`examples/paper.toml` with its bridge and vehicles), embedded.
+    pub fn embedded_paper() -> Self {
+        CampaignSources {
+            campaign_name: "examples/paper.toml".into(),
+            campaign_text: include_str!("../../../examples/paper.toml").into(),
+            bridge_name: "examples/orwell.toml".into(),
+            bridge_text: include_str!("../../../examples/orwell.toml").into(),
+            tables: vec![
+                (
+                    "vehicles/vehicle1.toml".into(),
+                    include_str!("../../../examples/vehicles/vehicle1.toml").into(),
+                ),
+                (
+                    "vehicles/vehicle2.toml".into(),
+                    include_str!("../../../examples/vehicles/vehicle2.toml").into(),
+                ),
+            ],
+        }
     }
 }

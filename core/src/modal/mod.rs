@@ -6,6 +6,8 @@
 //! documented text format, which `wvbi bridge build` writes).
 
 pub mod beam;
+pub mod eigen;
+pub mod fe;
 pub mod mdyn;
 pub mod native;
 
@@ -105,6 +107,31 @@ impl ModalModel {
     pub fn lateral_row(&self, at: ShapeAt, out: &mut [f64]) {
         for (n, o) in out.iter_mut().enumerate().take(self.n_modes()) {
             *o = self.shape(at, n, 0);
+        }
+    }
+
+    /// Modes whose shape components `comps` are non-zero somewhere on girder g, ascending.
+    pub fn active_modes(&self, girder: usize, comps: &[usize]) -> Vec<usize> {
+        let nn = self.girders[girder].x.len();
+        let s = &self.shapes[girder];
+        (0..self.n_modes())
+            .filter(|&n| (0..nn).any(|j| comps.iter().any(|&c| s[(n * nn + j) * 3 + c] != 0.0)))
+            .collect()
+    }
+
+    /// Like [`vertical_row`](Self::vertical_row) for the listed modes only (others are left as they are).
+    #[inline]
+    pub fn vertical_row_for(&self, at: ShapeAt, offset: f64, modes: &[usize], out: &mut [f64]) {
+        for &n in modes {
+            out[n] = self.shape(at, n, 1) + offset * self.shape(at, n, 2);
+        }
+    }
+
+    /// Like [`lateral_row`](Self::lateral_row) for the listed modes only.
+    #[inline]
+    pub fn lateral_row_for(&self, at: ShapeAt, modes: &[usize], out: &mut [f64]) {
+        for &n in modes {
+            out[n] = self.shape(at, n, 0);
         }
     }
 

@@ -188,3 +188,37 @@ impl RoadProfile {
         (self.windward.len() - 1) as f64 * self.dx
     }
 }
+
+impl RoadProfile {
+    /// The profile as a tyre sees it: a moving average over a contact patch of `patch_m` metres
+    /// (**choice**, `solver.tyre_patch_m`). A tyre envelops irregularities shorter than its contact
+    /// patch; without this filter, wavelengths of a few centimetres (the ISO 8608 band reaches
+    /// 20 cycles/m) reach the wheels as slopes sampled once per time step — aliased at Δt = 0.01 s and
+    /// highway speeds — and the results depend on Δt. `patch_m` ≤ dx returns the profile unchanged.
+    pub fn contact_filtered(&self, patch_m: f64) -> RoadProfile {
+        let w = (patch_m / self.dx).round() as usize;
+        if w < 2 {
+            return self.clone();
+        }
+        let filt = |v: &[f64]| -> Vec<f64> {
+            let n = v.len();
+            let half = w / 2;
+            let mut prefix = Vec::with_capacity(n + 1);
+            prefix.push(0.0);
+            for x in v {
+                prefix.push(prefix[prefix.len() - 1] + x);
+            }
+            (0..n)
+                .map(|i| {
+                    let (a, b) = (i.saturating_sub(half), (i + w - half).min(n));
+                    (prefix[b] - prefix[a]) / (b - a) as f64
+                })
+                .collect()
+        };
+        RoadProfile {
+            windward: filt(&self.windward),
+            leeward: filt(&self.leeward),
+            ..self.clone()
+        }
+    }
+}

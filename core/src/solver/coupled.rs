@@ -101,6 +101,26 @@ pub struct Crossing<'a> {
     /// Travel coordinates of deck probes whose displacement is recorded in the history.
     pub probes: &'a [f64],
     pub settings: SolverSettings,
+    /// Self-excited deck forces as modal aerodynamic damping and stiffness.
+    pub aeroelastic: Option<Aeroelastic<'a>>,
+    /// Initial modal displacement (the static equilibrium under the mean wind), default zero.
+    pub initial_modes: Option<&'a [f64]>,
+}
+
+/// Modal aerodynamic damping and stiffness matrices (row-major n_m × n_m): the force on mode n is
+/// −Σ_m (C_nm q̇_m + K_nm q_m).
+///
+/// **Choice:** the diagonal enters the implicit Newmark system; the off-diagonal coupling, which is
+/// small, is applied explicitly with the second-order Newmark predictor of the current step
+/// (q + Δt q̇ + ½Δt² q̈), so that the bridge block stays diagonal. Off-diagonal entries smaller than
+/// `threshold` times the geometric mean of their two diagonal terms are skipped (`solver.
+/// aeroelastic_coupling_threshold`, default 0.1; 0 keeps all). On the paper case, keeping all 2,664
+/// off-diagonal entries instead of none changes η_G by 1e-5 (relative) and costs 2× the run time.
+#[derive(Debug, Clone, Copy)]
+pub struct Aeroelastic<'a> {
+    pub damping: &'a [f64],
+    pub stiffness: &'a [f64],
+    pub threshold: f64,
 }
 
 /// A time maximum and where it happened.
@@ -190,6 +210,125 @@ fn fmt_probe(x: f64) -> String {
     s.trim_end_matches(".0").to_string()
 }
 
+/// Solver ordering of the modes: those acting vertically at the contacts first, then those acting
+/// laterally (modes acting both ways in between), then the rest, so that every contact row is a
+/// contiguous slice.
+struct ModeOrder {
+    /// Model index of solver index k.
+    perm: Vec<usize>,
+    vertical: std::ops::Range<usize>,
+    lateral: std::ops::Range<usize>,
+}
+
+impl ModeOrder {
+    fn new(b: &ModalModel, girder: usize) -> Self {
+        let v = b.active_modes(girder, &[1, 2]);
+        let l = b.active_modes(girder, &[0]);
+        let both: Vec<usize> = v
+            .iter()
+            .copied()
+            .filter(|n| l.binary_search(n).is_ok())
+            .collect();
+        let v_only: Vec<usize> = v
+            .iter()
+            .copied()
+            .filter(|n| both.binary_search(n).is_err())
+            .collect();
+        let l_only: Vec<usize> = l
+            .iter()
+            .copied()
+            .filter(|n| both.binary_search(n).is_err())
+            .collect();
+        let mut perm: Vec<usize> = v_only.iter().chain(&both).chain(&l_only).copied().collect();
+        perm.extend(
+            (0..b.n_modes()).filter(|n| v.binary_search(n).is_err() && l.binary_search(n).is_err()),
+        );
+        let (a, bb, cc) = (v_only.len(), both.len(), l_only.len());
+        ModeOrder {
+            perm,
+            vertical: 0..a + bb,
+            lateral: a..a + bb + cc,
+        }
+    }
+}
+
+/// Shape tables of one girder in solver order, node-major, for fast contact rows.
+struct ContactShapes {
+    /// (h, α) per node over the vertical range.
+    h: Vec<f64>,
+    alpha: Vec<f64>,
+    /// p per node over the lateral range.
+    p: Vec<f64>,
+    nvr: usize,
+    nlr: usize,
+}
+
+impl ContactShapes {
+    fn new(b: &ModalModel, girder: usize, order: &ModeOrder) -> Self {
+        let nn = b.girders[girder].x.len();
+        let sh = &b.shapes[girder];
+        let at = |n: usize, j: usize, comp: usize| sh[(n * nn + j) * 3 + comp];
+        let (nvr, nlr) = (order.vertical.len(), order.lateral.len());
+        let (mut h, mut alpha, mut p) = (
+            Vec::with_capacity(nn * nvr),
+            Vec::with_capacity(nn * nvr),
+            Vec::with_capacity(nn * nlr),
+        );
+        for j in 0..nn {
+            for k in order.vertical.clone() {
+                h.push(at(order.perm[k], j, 1));
+                alpha.push(at(order.perm[k], j, 2));
+            }
+            for k in order.lateral.clone() {
+                p.push(at(order.perm[k], j, 0));
+            }
+        }
+        ContactShapes {
+            h,
+            alpha,
+            p,
+            nvr,
+            nlr,
+        }
+    }
+
+    /// Vertical row (h + e α) at a located point into `out` (length nvr).
+    #[inline]
+    fn vertical(&self, node: usize, weight: f64, e: f64, out: &mut [f64]) {
+        let n = self.nvr;
+        let (h0, h1) = (
+            &self.h[node * n..(node + 1) * n],
+            &self.h[(node + 1) * n..(node + 2) * n],
+        );
+        let (a0, a1) = (
+            &self.alpha[node * n..(node + 1) * n],
+            &self.alpha[(node + 1) * n..(node + 2) * n],
+        );
+        let w0 = 1.0 - weight;
+        for k in 0..n {
+            out[k] = w0 * (h0[k] + e * a0[k]) + weight * (h1[k] + e * a1[k]);
+        }
+    }
+
+    #[inline]
+    fn lateral(&self, node: usize, weight: f64, out: &mut [f64]) {
+        let n = self.nlr;
+        let (p0, p1) = (
+            &self.p[node * n..(node + 1) * n],
+            &self.p[(node + 1) * n..(node + 2) * n],
+        );
+        let w0 = 1.0 - weight;
+        for k in 0..n {
+            out[k] = w0 * p0[k] + weight * p1[k];
+        }
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 /// Runs one crossing. `history` receives the time histories when given.
 pub fn simulate(
     c: &Crossing,
@@ -219,14 +358,48 @@ pub fn simulate(
         }
     };
 
-    // Bridge: unit modal mass, modal damping and stiffness.
-    let omega: Vec<f64> = (0..nm).map(|n| b.omega(n)).collect();
-    let c_modal: Vec<f64> = (0..nm)
-        .map(|n| 2.0 * b.modes[n].damping * omega[n])
+    // Modes in solver order; every modal array below is in that order.
+    let order = ModeOrder::new(b, c.girder);
+    let perm = &order.perm;
+    let shapes = ContactShapes::new(b, c.girder, &order);
+    let omega: Vec<f64> = perm.iter().map(|&n| b.omega(n)).collect();
+    let mut c_modal: Vec<f64> = (0..nm)
+        .map(|k| 2.0 * b.modes[perm[k]].damping * omega[k])
         .collect();
-    let d_eff: Vec<f64> = (0..nm)
-        .map(|n| omega[n] * omega[n] + a1 * c_modal[n] + a0)
-        .collect();
+    let mut k_modal: Vec<f64> = (0..nm).map(|k| omega[k] * omega[k]).collect();
+    // Off-diagonal aeroelastic terms (solver indices): (row, column, damping, stiffness).
+    let mut coupling: Vec<(usize, usize, f64, f64)> = Vec::new();
+    if let Some(ae) = c.aeroelastic {
+        let scale = (0..nm)
+            .map(|n| {
+                ae.damping[n * nm + n]
+                    .abs()
+                    .max(ae.stiffness[n * nm + n].abs())
+            })
+            .fold(0.0, f64::max);
+        for i in 0..nm {
+            let mi = perm[i];
+            c_modal[i] += ae.damping[mi * nm + mi];
+            k_modal[i] += ae.stiffness[mi * nm + mi];
+            for j in 0..nm {
+                let mj = perm[j];
+                let (cd, kd) = (ae.damping[mi * nm + mj], ae.stiffness[mi * nm + mj]);
+                // Relative to the geometric mean of the two diagonal terms.
+                let local = (ae.damping[mi * nm + mi].abs() * ae.damping[mj * nm + mj].abs())
+                    .sqrt()
+                    .max(
+                        (ae.stiffness[mi * nm + mi].abs() * ae.stiffness[mj * nm + mj].abs())
+                            .sqrt(),
+                    )
+                    .max(1e-12 * scale);
+                if i != j && cd.abs().max(kd.abs()) > ae.threshold * local {
+                    coupling.push((i, j, cd, kd));
+                }
+            }
+        }
+    }
+    let d_eff: Vec<f64> = (0..nm).map(|n| k_modal[n] + a1 * c_modal[n] + a0).collect();
+    let inv_d: Vec<f64> = d_eff.iter().map(|d| 1.0 / d).collect();
 
     // Vehicle effective matrix without the deck: V̂ + E W Eᵀ.
     let w: Vec<f64> = veh
@@ -249,10 +422,50 @@ pub fn simulate(
             s0[d * nv + d] += w[ci];
         }
     }
+    // Non-zero entries of the vehicle's mass and damping, for the Newmark right-hand side.
+    let mc_entries: Vec<(usize, usize, f64, f64)> = (0..nv * nv)
+        .filter(|&i| veh.mass[i] != 0.0 || veh.damping[i] != 0.0)
+        .map(|i| (i / nv, i % nv, veh.mass[i], veh.damping[i]))
+        .collect();
+
+    // Each contact's slice of the solver modes.
+    let range: Vec<std::ops::Range<usize>> = veh
+        .contacts
+        .iter()
+        .map(|ct| match ct.direction {
+            ContactDirection::Vertical => order.vertical.clone(),
+            ContactDirection::Lateral => order.lateral.clone(),
+        })
+        .collect();
+
+    // Contacts with a DOF, grouped by shared modes (connected components of overlapping ranges).
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for ci in (0..nc).filter(|&ci| veh.contacts[ci].dof.is_some()) {
+        let overlaps =
+            |cj: &usize| range[ci].start.max(range[*cj].start) < range[ci].end.min(range[*cj].end);
+        let hits: Vec<usize> = (0..groups.len())
+            .filter(|&gi| groups[gi].iter().any(overlaps))
+            .collect();
+        let mut merged = vec![ci];
+        for &gi in hits.iter().rev() {
+            merged.extend(groups.remove(gi));
+        }
+        merged.sort_unstable();
+        groups.push(merged);
+    }
+    let mut hfac: Vec<Vec<f64>> = groups
+        .iter()
+        .map(|m| vec![0.0; m.len() * m.len()])
+        .collect();
+    let mut group_active = vec![false; groups.len()];
+    let mut s0_factor = s0.clone();
+    let s0_ok = nv == 0 || cholesky(&mut s0_factor, nv);
+    debug_assert!(s0_ok, "vehicle matrix is positive definite");
 
     // State and workspace (allocated once).
     let (mut q, mut qd, mut qdd) = (vec![0.0; nm], vec![0.0; nm], vec![0.0; nm]);
     let (mut v, mut vd, mut vdd) = (vec![0.0; nv], vec![0.0; nv], vec![0.0; nv]);
+    // phi[ci] holds the contact's row over its range (full length nm for simple indexing).
     let mut phi = vec![0.0; nc * nm];
     let mut dinv_phi = vec![0.0; nc * nm];
     let mut on_deck = vec![false; nc];
@@ -261,8 +474,6 @@ pub fn simulate(
     let (mut rq, mut rv) = (vec![0.0; nm], vec![0.0; nv]);
     let mut fq = vec![0.0; nm];
     let mut gmat = vec![0.0; nc * nc];
-    let mut hfac = vec![0.0; nc * nc];
-    let mut qmat = vec![0.0; nc * nc];
     let mut hg = vec![0.0; nc * nc];
     let mut col = vec![0.0; nc];
     let mut g = vec![0.0; nc];
@@ -272,16 +483,20 @@ pub fn simulate(
     let mut z = vec![0.0; nc];
     let (mut q_new, mut v_new) = (vec![0.0; nm], vec![0.0; nv]);
     let mut force = vec![0.0; nc];
+    // Probe rows in solver order: vertical at the lane centre and lateral, full length.
     let mut probe_rows = vec![0.0; c.probes.len() * 2 * nm];
     let lane_at = |sv: f64| b.locate(c.girder, deck_x(sv));
+    let mut tmp = vec![0.0; nm];
     for (p, &sp) in c.probes.iter().enumerate() {
         if let Some(at) = lane_at(sp) {
-            b.vertical_row(
-                at,
-                c.lane_offset,
-                &mut probe_rows[p * 2 * nm..p * 2 * nm + nm],
-            );
-            b.lateral_row(at, &mut probe_rows[p * 2 * nm + nm..(p + 1) * 2 * nm]);
+            b.vertical_row(at, c.lane_offset, &mut tmp);
+            for k in 0..nm {
+                probe_rows[p * 2 * nm + k] = tmp[perm[k]];
+            }
+            b.lateral_row(at, &mut tmp);
+            for k in 0..nm {
+                probe_rows[p * 2 * nm + nm + k] = tmp[perm[k]];
+            }
         }
     }
 
@@ -310,41 +525,45 @@ pub fn simulate(
     let (mut eo, mut es, mut ey) = (Maximum::none(), Maximum::none(), Maximum::none());
     let mu = s.friction;
 
-    // Geometry and road of step n: fills phi, on_deck, road_r, road_rd.
-    let locate =
-        |t: f64, phi: &mut [f64], on_deck: &mut [bool], road_r: &mut [f64], road_rd: &mut [f64]| {
-            let s_cg = c.start_s + c.speed * t;
-            for (ci, ct) in veh.contacts.iter().enumerate() {
-                let sc = s_cg + ct.x_offset;
-                let row = &mut phi[ci * nm..(ci + 1) * nm];
-                match lane_at(sc) {
-                    Some(at) => {
-                        on_deck[ci] = true;
-                        match ct.direction {
-                            ContactDirection::Vertical => {
-                                b.vertical_row(at, c.lane_offset + ct.y_offset, row)
-                            }
-                            ContactDirection::Lateral => b.lateral_row(at, row),
+    // Geometry and road of the contacts at time t: fills the rows, on_deck and the road.
+    let locate = |t: f64,
+                  phi: &mut [f64],
+                  on_deck: &mut [bool],
+                  road_r: &mut [f64],
+                  road_rd: &mut [f64]| {
+        let s_cg = c.start_s + c.speed * t;
+        for (ci, ct) in veh.contacts.iter().enumerate() {
+            let sc = s_cg + ct.x_offset;
+            let r = range[ci].clone();
+            let row = &mut phi[ci * nm + r.start..ci * nm + r.end];
+            match lane_at(sc) {
+                Some(at) => {
+                    on_deck[ci] = true;
+                    match ct.direction {
+                        ContactDirection::Vertical => {
+                            shapes.vertical(at.node, at.weight, c.lane_offset + ct.y_offset, row)
                         }
+                        ContactDirection::Lateral => shapes.lateral(at.node, at.weight, row),
                     }
-                    None => {
-                        on_deck[ci] = false;
+                }
+                None => {
+                    if on_deck[ci] {
                         row.fill(0.0);
                     }
-                }
-                if ct.direction == ContactDirection::Vertical {
-                    let (r, slope) = c.road.at(ct.track, sc);
-                    road_r[ci] = r;
-                    road_rd[ci] = slope * c.speed;
-                } else {
-                    road_r[ci] = 0.0;
-                    road_rd[ci] = 0.0;
+                    on_deck[ci] = false;
                 }
             }
-            s_cg
-        };
+            if ct.direction == ContactDirection::Vertical {
+                let (rr, slope) = c.road.at(ct.track, sc);
+                road_r[ci] = rr;
+                road_rd[ci] = slope * c.speed;
+            }
+        }
+        s_cg
+    };
 
-    // Initial state: the vehicle in static equilibrium on the road at t = 0, the bridge at rest.
+    // Initial state: the vehicle in static equilibrium on the road at t = 0, the bridge at rest (or at
+    // the given static state).
     let s_cg0 = locate(0.0, &mut phi, &mut on_deck, &mut road_r, &mut road_rd);
     if nv > 0 {
         let mut k0 = veh.stiffness.clone();
@@ -360,19 +579,29 @@ pub fn simulate(
             v.copy_from_slice(&f0);
         }
     }
+    if let Some(q0) = c.initial_modes {
+        for k in 0..nm {
+            q[k] = q0[perm[k]];
+        }
+    }
     fq.fill(0.0);
     forcing.bridge(0, 0.0, &mut fq);
-    for n in 0..nm {
-        let mut f = fq[n];
-        for (ci, ct) in veh.contacts.iter().enumerate() {
-            f -= ct.static_force * phi[ci * nm + n];
+    for k in 0..nm {
+        qdd[k] = fq[perm[k]] - k_modal[k] * q[k];
+    }
+    for (ci, ct) in veh.contacts.iter().enumerate() {
+        for k in range[ci].clone() {
+            qdd[k] -= ct.static_force * phi[ci * nm + k];
         }
-        qdd[n] = f;
+    }
+    for &(i, j, _, kd) in &coupling {
+        qdd[i] -= kd * q[j];
     }
 
-    let mut record = |step: usize,
-                      t: f64,
+    // Contact forces and accident ratios of the current state; appends a history row.
+    let mut record = |t: f64,
                       s_cg: f64,
+                      aero: AeroLoads,
                       q: &[f64],
                       qd: &[f64],
                       v: &[f64],
@@ -382,14 +611,10 @@ pub fn simulate(
                       road_rd: &[f64],
                       force: &mut [f64],
                       history: Option<&mut History>| {
-        let _ = step;
         for (ci, ct) in veh.contacts.iter().enumerate() {
-            let row = &phi[ci * nm..(ci + 1) * nm];
-            let (ud, udd) = row
-                .iter()
-                .zip(q)
-                .zip(qd)
-                .fold((0.0, 0.0), |(a, b2), ((p, x), xd)| (a + p * x, b2 + p * xd));
+            let r = range[ci].clone();
+            let row = &phi[ci * nm + r.start..ci * nm + r.end];
+            let (ud, udd) = (dot(row, &q[r.clone()]), dot(row, &qd[r]));
             let (uw, uwd) = ct.dof.map_or((0.0, 0.0), |d| (v[d], vd[d]));
             force[ci] = match ct.direction {
                 ContactDirection::Vertical => {
@@ -403,7 +628,6 @@ pub fn simulate(
         let x = deck_x(s_cg);
         let mut etas = [f64::NAN; 4];
         if four_wheel {
-            let aero = forcing.vehicle(step, t, s_cg);
             let (fz, fy) = (&force[..4], &force[4..8]);
             let (zl, zw) = (fz[0] + fz[1], fz[2] + fz[3]);
             let eta_o = (zl - zw) / (zl + zw);
@@ -429,17 +653,22 @@ pub fn simulate(
                 }
             }
             for p in 0..c.probes.len() {
-                let rz = &probe_rows[p * 2 * nm..p * 2 * nm + nm];
-                let ry = &probe_rows[p * 2 * nm + nm..(p + 1) * 2 * nm];
-                h.values.push(rz.iter().zip(q).map(|(a, b2)| a * b2).sum());
-                h.values.push(ry.iter().zip(q).map(|(a, b2)| a * b2).sum());
+                h.values
+                    .push(dot(&probe_rows[p * 2 * nm..p * 2 * nm + nm], q));
+                h.values
+                    .push(dot(&probe_rows[p * 2 * nm + nm..(p + 1) * 2 * nm], q));
             }
         }
     };
+    let aero0 = if veh.aero.is_some() {
+        forcing.vehicle(0, 0.0, s_cg0)
+    } else {
+        AeroLoads::default()
+    };
     record(
-        0,
         0.0,
         s_cg0,
+        aero0,
         &q,
         &qd,
         &v,
@@ -457,39 +686,48 @@ pub fn simulate(
         // Right-hand side.
         fq.fill(0.0);
         forcing.bridge(step, t, &mut fq);
-        for n in 0..nm {
-            rq[n] = fq[n]
-                + (a0 * q[n] + a2 * qd[n] + a3 * qdd[n])
-                + c_modal[n] * (a1 * q[n] + a4 * qd[n] + a5 * qdd[n]);
+        for k in 0..nm {
+            rq[k] = fq[perm[k]]
+                + (a0 * q[k] + a2 * qd[k] + a3 * qdd[k])
+                + c_modal[k] * (a1 * q[k] + a4 * qd[k] + a5 * qdd[k]);
+        }
+        for &(i, j, cd, kd) in &coupling {
+            let (qp, qdp) = (
+                q[j] + dt * qd[j] + 0.5 * dt * dt * qdd[j],
+                qd[j] + dt * qdd[j],
+            );
+            rq[i] -= cd * qdp + kd * qp;
         }
         rv.fill(0.0);
+        let aero = if veh.aero.is_some() {
+            forcing.vehicle(step, t, s_cg)
+        } else {
+            AeroLoads::default()
+        };
         if let Some(ad) = veh.aero {
-            let l = forcing.vehicle(step, t, s_cg);
-            rv[ad.sway] += l.side;
-            rv[ad.heave] += l.lift;
-            rv[ad.roll] -= l.roll;
-            rv[ad.pitch] -= l.pitch;
-            rv[ad.yaw] += l.yaw;
+            rv[ad.sway] += aero.side;
+            rv[ad.heave] += aero.lift;
+            rv[ad.roll] -= aero.roll;
+            rv[ad.pitch] -= aero.pitch;
+            rv[ad.yaw] += aero.yaw;
         }
-        for i in 0..nv {
-            let mut acc = 0.0;
-            for j in 0..nv {
-                let (m, cv) = (veh.mass[i * nv + j], veh.damping[i * nv + j]);
-                acc += m * (a0 * v[j] + a2 * vd[j] + a3 * vdd[j])
-                    + cv * (a1 * v[j] + a4 * vd[j] + a5 * vdd[j]);
-            }
-            rv[i] += acc;
+        for &(i, j, m, cv) in &mc_entries {
+            rv[i] += m * (a0 * v[j] + a2 * vd[j] + a3 * vdd[j])
+                + cv * (a1 * v[j] + a4 * vd[j] + a5 * vdd[j]);
         }
         for (ci, ct) in veh.contacts.iter().enumerate() {
-            let row = &phi[ci * nm..(ci + 1) * nm];
-            for n in 0..nm {
-                rq[n] -= ct.static_force * row[n];
+            let r = range[ci].clone();
+            let row = &phi[ci * nm + r.start..ci * nm + r.end];
+            if on_deck[ci] && ct.static_force != 0.0 {
+                for (k, p) in r.clone().zip(row) {
+                    rq[k] -= ct.static_force * p;
+                }
             }
             let Some(d) = ct.dof else { continue };
             let mut pred = a1 * v[d] + a4 * vd[d] + a5 * vdd[d];
             if on_deck[ci] {
-                for n in 0..nm {
-                    pred -= row[n] * (a1 * q[n] + a4 * qd[n] + a5 * qdd[n]);
+                for (k, p) in r.clone().zip(row) {
+                    pred -= p * (a1 * q[k] + a4 * qd[k] + a5 * qdd[k]);
                 }
             }
             let r_eff = match ct.direction {
@@ -500,134 +738,149 @@ pub fn simulate(
             let f = ct.damping * pred + r_eff;
             rv[d] += f;
             if on_deck[ci] {
-                for n in 0..nm {
-                    rq[n] -= f * row[n];
+                for (k, p) in r.zip(row) {
+                    rq[k] -= f * p;
                 }
             }
         }
-        // Woodbury elimination of the bridge block A = D + P W Pᵀ.
+        // Woodbury elimination of the bridge block A = D + P W Pᵀ, per group of contacts that share
+        // modes (contacts in different groups have G = 0 between them).
         for ci in 0..nc {
-            for n in 0..nm {
-                dinv_phi[ci * nm + n] = phi[ci * nm + n] / d_eff[n];
+            if on_deck[ci] {
+                for k in range[ci].clone() {
+                    dinv_phi[ci * nm + k] = phi[ci * nm + k] * inv_d[k];
+                }
             }
         }
-        for i in 0..nc {
-            g[i] = dinv_phi[i * nm..(i + 1) * nm]
-                .iter()
-                .zip(&rq)
-                .map(|(a, b2)| a * b2)
-                .sum();
-            for j in 0..=i {
-                let gij: f64 = if on_deck[i] && on_deck[j] {
-                    phi[i * nm..(i + 1) * nm]
-                        .iter()
-                        .zip(&dinv_phi[j * nm..(j + 1) * nm])
-                        .map(|(a, b2)| a * b2)
-                        .sum()
+        let mut any_on_deck = false;
+        for (gi, members) in groups.iter().enumerate() {
+            group_active[gi] = members.iter().any(|&ci| on_deck[ci]);
+            if !group_active[gi] {
+                continue;
+            }
+            any_on_deck = true;
+            let k = members.len();
+            let hf = &mut hfac[gi];
+            for (a, &i) in members.iter().enumerate() {
+                let ri = range[i].clone();
+                g[i] = if on_deck[i] {
+                    dot(
+                        &dinv_phi[i * nm + ri.start..i * nm + ri.end],
+                        &rq[ri.clone()],
+                    )
                 } else {
                     0.0
                 };
-                gmat[i * nc + j] = gij;
-                gmat[j * nc + i] = gij;
-            }
-        }
-        // H = (W⁻¹ + G)⁻¹ over the contacts with a DOF (others have w = 0 and no coupling).
-        for i in 0..nc {
-            for j in 0..nc {
-                let active = w[i] > 0.0 && w[j] > 0.0;
-                hfac[i * nc + j] = if active { gmat[i * nc + j] } else { 0.0 };
-            }
-            hfac[i * nc + i] += if w[i] > 0.0 { 1.0 / w[i] } else { 1.0 };
-        }
-        let ok = cholesky(&mut hfac, nc);
-        debug_assert!(ok, "contact matrix is positive definite");
-        // HG (columns of G through H), Q = G − G H G, P̃ᵀA⁻¹r = g − G H g.
-        for j in 0..nc {
-            for i in 0..nc {
-                col[i] = if w[i] > 0.0 { gmat[i * nc + j] } else { 0.0 };
-            }
-            cholesky_solve(&hfac, nc, &mut col);
-            for i in 0..nc {
-                hg[i * nc + j] = col[i];
-            }
-        }
-        for i in 0..nc {
-            for j in 0..nc {
-                let mut acc = 0.0;
-                for k in 0..nc {
-                    if w[k] > 0.0 {
-                        acc += gmat[i * nc + k] * hg[k * nc + j];
-                    }
+                for (bb, &j) in members.iter().enumerate().take(a + 1) {
+                    let rj = range[j].clone();
+                    let (lo, hi) = (ri.start.max(rj.start), ri.end.min(rj.end));
+                    let gij = if on_deck[i] && on_deck[j] && lo < hi {
+                        dot(
+                            &phi[i * nm + lo..i * nm + hi],
+                            &dinv_phi[j * nm + lo..j * nm + hi],
+                        )
+                    } else {
+                        0.0
+                    };
+                    gmat[i * nc + j] = gij;
+                    gmat[j * nc + i] = gij;
+                    hf[a * k + bb] = gij;
+                    hf[bb * k + a] = gij;
                 }
-                qmat[i * nc + j] = gmat[i * nc + j] - acc;
+                hf[a * k + a] += 1.0 / w[i];
             }
-        }
-        for i in 0..nc {
-            col[i] = if w[i] > 0.0 { g[i] } else { 0.0 };
-        }
-        cholesky_solve(&hfac, nc, &mut col);
-        for i in 0..nc {
-            let mut acc = 0.0;
-            for k in 0..nc {
-                if w[k] > 0.0 {
-                    acc += gmat[i * nc + k] * col[k];
+            // H = (W⁻¹ + G)⁻¹. With G H = I − W⁻¹H, the vehicle's share of the bridge flexibility is
+            // W (G − G H G) W = H G W and the load it sees is W (g − G H g) = H g.
+            let ok = cholesky(hf, k);
+            debug_assert!(ok, "contact matrix is positive definite");
+            for (bb, &j) in members.iter().enumerate() {
+                for (a, &i) in members.iter().enumerate() {
+                    col[a] = gmat[i * nc + j];
                 }
+                cholesky_solve(hf, k, &mut col[..k]);
+                for (a, &i) in members.iter().enumerate() {
+                    hg[i * nc + j] = col[a];
+                }
+                let _ = bb;
             }
-            par[i] = g[i] - acc;
+            for (a, &i) in members.iter().enumerate() {
+                col[a] = g[i];
+            }
+            cholesky_solve(hf, k, &mut col[..k]);
+            for (a, &i) in members.iter().enumerate() {
+                par[i] = col[a];
+            }
         }
         // Vehicle system.
         if nv > 0 {
-            smat.copy_from_slice(&s0);
             v_new.copy_from_slice(&rv);
-            for (ci, ct) in veh.contacts.iter().enumerate() {
-                let Some(di) = ct.dof else { continue };
-                v_new[di] += w[ci] * par[ci];
-                for (cj, ctj) in veh.contacts.iter().enumerate() {
-                    let Some(dj) = ctj.dof else { continue };
-                    smat[di * nv + dj] -= w[ci] * w[cj] * qmat[ci * nc + cj];
+            if any_on_deck {
+                smat.copy_from_slice(&s0);
+                for (gi, members) in groups.iter().enumerate() {
+                    if !group_active[gi] {
+                        continue;
+                    }
+                    for &ci in members {
+                        let Some(di) = veh.contacts[ci].dof else {
+                            continue;
+                        };
+                        v_new[di] += par[ci];
+                        for &cj in members {
+                            let Some(dj) = veh.contacts[cj].dof else {
+                                continue;
+                            };
+                            smat[di * nv + dj] -= hg[ci * nc + cj] * w[cj];
+                        }
+                    }
                 }
+                let ok = cholesky(&mut smat, nv);
+                debug_assert!(ok, "vehicle effective matrix is positive definite");
+                cholesky_solve(&smat, nv, &mut v_new);
+            } else {
+                cholesky_solve(&s0_factor, nv, &mut v_new);
             }
-            let ok = cholesky(&mut smat, nv);
-            debug_assert!(ok, "vehicle effective matrix is positive definite");
-            cholesky_solve(&smat, nv, &mut v_new);
         }
         // Modes: q = A⁻¹ (r_q + P W Eᵀ v).
         y.copy_from_slice(&rq);
         for (ci, ct) in veh.contacts.iter().enumerate() {
             if let (Some(d), true) = (ct.dof, on_deck[ci]) {
                 let f = w[ci] * v_new[d];
-                for n in 0..nm {
-                    y[n] += f * phi[ci * nm + n];
+                for k in range[ci].clone() {
+                    y[k] += f * phi[ci * nm + k];
                 }
             }
         }
-        for ci in 0..nc {
-            z[ci] = if w[ci] > 0.0 {
-                dinv_phi[ci * nm..(ci + 1) * nm]
-                    .iter()
-                    .zip(&y)
-                    .map(|(a, b2)| a * b2)
-                    .sum()
-            } else {
-                0.0
-            };
+        for k in 0..nm {
+            q_new[k] = y[k] * inv_d[k];
         }
-        cholesky_solve(&hfac, nc, &mut z);
-        for n in 0..nm {
-            let mut corr = 0.0;
-            for ci in 0..nc {
-                if w[ci] > 0.0 {
-                    corr += dinv_phi[ci * nm + n] * z[ci];
+        for (gi, members) in groups.iter().enumerate() {
+            if !group_active[gi] {
+                continue;
+            }
+            let k = members.len();
+            for (a, &ci) in members.iter().enumerate() {
+                let r = range[ci].clone();
+                z[a] = if on_deck[ci] {
+                    dot(&dinv_phi[ci * nm + r.start..ci * nm + r.end], &y[r])
+                } else {
+                    0.0
+                };
+            }
+            cholesky_solve(&hfac[gi], k, &mut z[..k]);
+            for (a, &ci) in members.iter().enumerate() {
+                if on_deck[ci] {
+                    for kk in range[ci].clone() {
+                        q_new[kk] -= dinv_phi[ci * nm + kk] * z[a];
+                    }
                 }
             }
-            q_new[n] = y[n] / d_eff[n] - corr;
         }
         // Newmark update.
-        for n in 0..nm {
-            let acc = a0 * (q_new[n] - q[n]) - a2 * qd[n] - a3 * qdd[n];
-            qd[n] += dt * ((1.0 - gamma) * qdd[n] + gamma * acc);
-            qdd[n] = acc;
-            q[n] = q_new[n];
+        for k in 0..nm {
+            let acc = a0 * (q_new[k] - q[k]) - a2 * qd[k] - a3 * qdd[k];
+            qd[k] += dt * ((1.0 - gamma) * qdd[k] + gamma * acc);
+            qdd[k] = acc;
+            q[k] = q_new[k];
         }
         for i in 0..nv {
             let acc = a0 * (v_new[i] - v[i]) - a2 * vd[i] - a3 * vdd[i];
@@ -636,9 +889,9 @@ pub fn simulate(
             v[i] = v_new[i];
         }
         record(
-            step,
             t,
             s_cg,
+            aero,
             &q,
             &qd,
             &v,

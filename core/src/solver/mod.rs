@@ -9,7 +9,7 @@ pub mod dense;
 pub mod road;
 
 pub use coupled::{
-    simulate, AccidentMode, AeroLoads, Crossing, Forcing, History, JobResult, Maximum, NoForcing,
-    SolverSettings,
+    simulate, AccidentMode, AeroLoads, Aeroelastic, Crossing, Forcing, History, JobResult, Maximum,
+    NoForcing, SolverSettings,
 };
 pub use road::Road;

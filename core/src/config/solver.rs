@@ -1,0 +1,94 @@
+//! The campaign file's `[solver]` section and `[[vehicles]]` entries (paper §3.4–3.5; PHYSICS.md §3–7).
+
+use serde::{Deserialize, Serialize};
+
+use crate::loads::deck::SkewRule;
+use crate::solver::SolverSettings;
+
+/// `[solver]`: integration, loads and the bridge's modal model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSection {
+    /// Time step, s (paper: 0.01).
+    pub dt_s: f64,
+    pub newmark_beta: f64,
+    pub newmark_gamma: f64,
+    /// Tyre–pavement friction coefficient μ_c (paper: 0.7).
+    pub friction: f64,
+    /// Air density ρ, kg/m³ **(choice: 1.225)**.
+    pub air_density_kg_m3: f64,
+    /// How skew wind loads the deck: "cosine" (normal components, default) or "full".
+    pub skew_rule: SkewRule,
+    /// m₁ of the relative vertical velocity at the deck's aerodynamic centre, (B/2)·m₁ from the axis.
+    pub m1: f64,
+    /// Deck coefficient CSV (alpha_deg, C_D, C_L, C_M); default: the shipped generic box-girder set.
+    pub deck_coefficients: Option<String>,
+    /// A native modal file (`wvbi bridge build` output) to use instead of the bridge file's FE model.
+    pub modal_model: Option<String>,
+    /// Modes above this frequency are dropped, Hz (paper: 5).
+    pub mode_cap_hz: f64,
+    /// At most this many modes (lowest first).
+    pub max_modes: usize,
+    /// Length of the tyre contact patch over which the road irregularity is averaged, m **(choice:
+    /// 0.25 m; 0 disables; see `RoadProfile::contact_filtered`)**.
+    pub tyre_patch_m: f64,
+    /// Off-diagonal modal aeroelastic terms smaller than this fraction of the geometric mean of their
+    /// diagonal terms are skipped (0 keeps all) **(choice: 0.1; see `solver::Aeroelastic`)**.
+    pub aeroelastic_coupling_threshold: f64,
+}
+
+impl Default for SolverSection {
+    fn default() -> Self {
+        let s = SolverSettings::default();
+        SolverSection {
+            dt_s: s.dt_s,
+            newmark_beta: s.newmark_beta,
+            newmark_gamma: s.newmark_gamma,
+            friction: s.friction,
+            air_density_kg_m3: 1.225,
+            skew_rule: SkewRule::Cosine,
+            m1: 0.5,
+            deck_coefficients: None,
+            modal_model: None,
+            mode_cap_hz: 5.0,
+            max_modes: 400,
+            tyre_patch_m: 0.25,
+            aeroelastic_coupling_threshold: 0.1,
+        }
+    }
+}
+
+impl SolverSection {
+    pub fn settings(&self) -> SolverSettings {
+        SolverSettings {
+            dt_s: self.dt_s,
+            newmark_beta: self.newmark_beta,
+            newmark_gamma: self.newmark_gamma,
+            friction: self.friction,
+        }
+    }
+}
+
+/// `[[vehicles]]`: a vehicle of the campaign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleEntry {
+    pub name: String,
+    /// Vehicle TOML file, relative to the campaign file.
+    pub file: String,
+    /// Aerodynamic coefficient CSV for every lane (psi_deg, C_D, C_S, C_L, C_Y, C_P, C_R); default: the
+    /// shipped generic high-sided vehicle table (a labelled substitute).
+    #[serde(default)]
+    pub aero_table: Option<String>,
+    /// Per-lane tables, which override `aero_table` on their lane (coefficients depend on the lane on a
+    /// bridge, paper Fig. 2).
+    #[serde(default)]
+    pub lane_aero_tables: Vec<LaneTable>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaneTable {
+    pub lane: u32,
+    pub file: String,
+}

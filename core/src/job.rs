@@ -1,0 +1,239 @@
+//! One job of a campaign — (scenario, record, driving speed) → [`JobResult`] — as pure functions the
+//! worker calls (DESIGN.md §3; paper §2 steps 1–3). Inputs are built from seeds: the wind record of the
+//! case's wind group, its modal deck loads (computed once per record, shared by every speed and vehicle)
+//! and the road record of the vehicle's track separation.
+//!
+//! Crossings (PHYSICS.md §0): the vehicle's centroid starts `approach_m` before the deck in its direction
+//! of travel and stops `runout_m` after it; westbound crossings are simulated mirrored onto eastbound
+//! ones (travel coordinate s = L − x), which keeps y (north, leeward) and z.
+
+use crate::config::{Campaign, Direction, Kernels};
+use crate::loads::deck::{deck_wind_loads, DeckAero, DeckWindLoads};
+use crate::loads::vehicle::VehicleWind;
+use crate::modal::ModalModel;
+use crate::road::{RoadGenerator, RoadProfile};
+use crate::seeds::{road_record_seed, wind_record_seed};
+use crate::solver::{
+    simulate as integrate, AeroLoads, Aeroelastic, Crossing, Forcing, History, JobResult, Road,
+};
+use crate::wind::{reference_speed, Frame, WindField, WindGroup, WindModel};
+
+/// A wind–lane–gust–vehicle case of a campaign.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub beta_deg: f64,
+    pub lane: u32,
+    /// Nominal 3-s gust U_3s, m/s.
+    pub u3s: f64,
+    pub vehicle: String,
+}
+
+/// One simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Job {
+    pub scenario: Scenario,
+    pub record: u64,
+    /// Driving speed, m/s.
+    pub speed: f64,
+}
+
+/// The wind inputs of one (case angle, gust, record): the record in deck axes and its modal deck loads.
+pub struct RecordInputs {
+    pub wind: WindField<f32>,
+    pub deck: DeckWindLoads,
+    pub u_b: f64,
+    pub record_seed: u64,
+}
+
+/// Length of the path a vehicle drives: approach + deck + run-out, m.
+pub fn path_length(c: &Campaign) -> f64 {
+    c.spec.road.approach_m + c.bridge.length + c.spec.road.runout_m
+}
+
+/// Wind samples needed for crossings at speeds down to `slowest` m/s.
+pub fn samples_for(c: &Campaign, slowest: f64) -> usize {
+    ((path_length(c) / slowest + 1.0) / c.spec.wind.dt_s).ceil() as usize + 2
+}
+
+/// The modal model a campaign uses: `solver.modal_model` when given, the bridge file's FE model
+/// otherwise; modes above `solver.mode_cap_hz` (and beyond `solver.max_modes`) dropped.
+pub fn campaign_modal_model(c: &Campaign) -> Result<ModalModel, String> {
+    let mut m = match &c.modal_model_text {
+        Some((name, text)) => crate::modal::native::from_json(name, text)?,
+        None => {
+            let spec = c.bridge.spec.structure.clone().unwrap_or_default();
+            crate::modal::fe::reference_modes(&c.bridge, &spec)?.0
+        }
+    };
+    m.truncate(c.spec.solver.mode_cap_hz, c.spec.solver.max_modes);
+    Ok(m)
+}
+
+/// The wind model of a case's wind group at a gust level (expensive; share it between records).
+pub fn wind_model(c: &Campaign, beta_deg: f64, u3s: f64) -> Result<WindModel, crate::InputError> {
+    let g = WindGroup::of(beta_deg, &c.spec.wind);
+    WindModel::build(
+        &c.spec.wind,
+        c.spec.numerics.kernels,
+        &c.bridge,
+        g.angle_deg,
+        reference_speed(&c.spec.wind, u3s)?,
+    )
+}
+
+fn deck_aero(c: &Campaign, modal: &ModalModel) -> DeckAero {
+    let widths = modal
+        .girders
+        .iter()
+        .map(|g| {
+            c.bridge
+                .spec
+                .girders
+                .iter()
+                .find(|b| b.name == g.name)
+                .map_or(c.bridge.spec.girders[0].width_m, |b| b.width_m)
+        })
+        .collect();
+    DeckAero {
+        air_density: c.spec.solver.air_density_kg_m3,
+        skew: c.spec.solver.skew_rule,
+        m1: c.spec.solver.m1,
+        coefficients: c.deck_coefficients.clone(),
+        girder_widths: widths,
+    }
+}
+
+/// Builds a record's wind inputs for case angle β (the group's record, mirrored when β < 90° shares it).
+pub fn record_inputs(
+    c: &Campaign,
+    model: &WindModel,
+    modal: &ModalModel,
+    beta_deg: f64,
+    u3s: f64,
+    record: u64,
+    samples: usize,
+) -> RecordInputs {
+    let g = WindGroup::of(beta_deg, &c.spec.wind);
+    let seed = wind_record_seed(c.spec.seed, g.angle_deg, u3s, record);
+    let wind: WindField<f32> = model.synthesize(seed, Frame::Deck, g.mirrored, Some(samples));
+    let deck = deck_wind_loads(modal, &wind, beta_deg, &deck_aero(c, modal), samples);
+    RecordInputs {
+        wind,
+        deck,
+        u_b: model.u_b,
+        record_seed: seed,
+    }
+}
+
+/// The road record of a vehicle, as its tyres see it (averaged over `solver.tyre_patch_m`).
+pub fn road_record(
+    c: &Campaign,
+    kernels: Kernels,
+    track_distance: f64,
+    record: u64,
+) -> RoadProfile {
+    RoadGenerator::new(c, kernels, track_distance)
+        .generate(road_record_seed(c.spec.seed, record, track_distance))
+        .contact_filtered(c.spec.solver.tyre_patch_m)
+}
+
+struct CaseForcing<'a> {
+    deck: &'a DeckWindLoads,
+    vehicle: VehicleWind<'a>,
+}
+
+impl Forcing for CaseForcing<'_> {
+    fn bridge(&self, _step: usize, t: f64, out: &mut [f64]) {
+        self.deck.add_at(t, out);
+    }
+    fn vehicle(&self, _step: usize, t: f64, s: f64) -> AeroLoads {
+        self.vehicle.loads(t, s)
+    }
+}
+
+/// Runs one job. `history` receives time histories when given; `probes` are deck x positions.
+pub fn simulate(
+    c: &Campaign,
+    modal: &ModalModel,
+    job: &Job,
+    inputs: &RecordInputs,
+    road: &RoadProfile,
+    probes: &[f64],
+    history: Option<&mut History>,
+) -> Result<JobResult, crate::InputError> {
+    let sc = &job.scenario;
+    let lane = c.bridge.lane(sc.lane)?;
+    let veh = c.vehicle(&sc.vehicle)?;
+    let gname = &c.bridge.spec.girders[lane.girder].name;
+    let girder = modal
+        .girders
+        .iter()
+        .position(|g| &g.name == gname)
+        .unwrap_or(0);
+    let westbound = lane.direction == Direction::Westbound;
+    let gx = &modal.girders[girder].x;
+    let deck_start_x = if westbound { gx[gx.len() - 1] } else { gx[0] };
+    let deck_len = gx[gx.len() - 1] - gx[0];
+    let r = &c.spec.road;
+    let front = veh
+        .model
+        .contacts
+        .iter()
+        .map(|k| k.x_offset)
+        .fold(0.0, f64::max);
+    let start_s = -r.approach_m;
+    let probes_s: Vec<f64> = probes
+        .iter()
+        .map(|&x| {
+            if westbound {
+                deck_start_x - x
+            } else {
+                x - deck_start_x
+            }
+        })
+        .collect();
+    let vw = VehicleWind {
+        field: &inputs.wind,
+        beta_deg: sc.beta_deg,
+        westbound,
+        deck_start_x,
+        speed: job.speed,
+        air_density: c.spec.solver.air_density_kg_m3,
+        area: veh.model.reference_area,
+        moment_length: veh.model.moment_reference_length,
+        coefficients: veh.aero_for(sc.lane),
+        front_start_s: start_s + front,
+        front_offset: front,
+        sin_cos_beta: (
+            sc.beta_deg.to_radians().sin(),
+            sc.beta_deg.to_radians().cos(),
+        ),
+    };
+    let forcing = CaseForcing {
+        deck: &inputs.deck,
+        vehicle: vw,
+    };
+    let crossing = Crossing {
+        bridge: modal,
+        girder,
+        lane_offset: lane.offset_from_girder,
+        westbound,
+        vehicle: &veh.model,
+        speed: job.speed,
+        start_s,
+        end_s: deck_len + r.runout_m,
+        road: Road::Profile {
+            profile: road,
+            origin_s: start_s,
+        },
+        probes: &probes_s,
+        settings: c.spec.solver.settings(),
+        aeroelastic: Some(Aeroelastic {
+            damping: &inputs.deck.c_ae,
+            stiffness: &inputs.deck.k_ae,
+            threshold: c.spec.solver.aeroelastic_coupling_threshold,
+        }),
+        initial_modes: Some(&inputs.deck.q_static),
+    };
+    Ok(integrate(&crossing, &forcing, history))
+}

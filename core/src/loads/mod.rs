@@ -1,0 +1,8 @@
+//! Wind loads: on the deck (paper Eq. 4 and the linear quasi-steady model, PHYSICS.md §3) and on the
+//! vehicle (Eq. 3, PHYSICS.md §5), from coefficient tables read from CSV.
+
+pub mod coefficients;
+pub mod deck;
+pub mod vehicle;
+
+pub use coefficients::{DeckCoefficients, VehicleCoefficients};

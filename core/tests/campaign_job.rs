@@ -1,0 +1,198 @@
+//! The campaign job pipeline on the paper campaign with a synthetic two-girder modal model (sine modes
+//! in each plane; the reference FE model has its own tests): wind and road from seeds, deck loads,
+//! vehicle aerodynamics, accident ratios.
+
+use wvbi_core::job::{self, Job, Scenario};
+use wvbi_core::modal::{native, Girder, ModalModel, Mode};
+use wvbi_core::solver::History;
+use wvbi_core::{Campaign, CampaignSources};
+
+/// Sine modes on a 1287 m line for both girders: six lateral (from 0.5 Hz), six vertical (from 0.77 Hz)
+/// and six torsional (from 1.6 Hz) modes per girder, each non-zero on its own girder only, unit modal
+/// mass for 40 t/m (torsion: 600 t·m²/m).
+fn synthetic_modes() -> ModalModel {
+    let l = 1287.0;
+    let nodes = 430;
+    let x: Vec<f64> = (0..nodes)
+        .map(|i| l * i as f64 / (nodes - 1) as f64)
+        .collect();
+    let families = [(0usize, 0.5, 40e3), (1, 0.77, 40e3), (2, 1.6, 600e3)];
+    let mut modes = Vec::new();
+    let mut owners = Vec::new();
+    for owner in 0..2 {
+        for &(kind, f0, mass) in &families {
+            for k in 1..=6 {
+                modes.push(Mode {
+                    frequency_hz: f0 * (k as f64).powf(1.2),
+                    damping: 0.01,
+                });
+                owners.push((owner, kind, mass, k));
+            }
+        }
+    }
+    let shapes = (0..2)
+        .map(|g| {
+            let mut sh = Vec::with_capacity(owners.len() * nodes * 3);
+            for &(owner, kind, mass, k) in &owners {
+                let amp = (2.0 / (mass * l)).sqrt();
+                for &xi in &x {
+                    let mut row = [0.0; 3];
+                    if owner == g {
+                        row[kind] = amp * (k as f64 * std::f64::consts::PI * xi / l).sin();
+                    }
+                    sh.extend_from_slice(&row);
+                }
+            }
+            sh
+        })
+        .collect();
+    ModalModel {
+        name: "synthetic".into(),
+        girders: vec![
+            Girder {
+                name: "south".into(),
+                y: -7.0,
+                x: x.clone(),
+            },
+            Girder {
+                name: "north".into(),
+                y: 7.0,
+                x,
+            },
+        ],
+        modes,
+        shapes,
+    }
+}
+
+fn campaign() -> Campaign {
+    let mut src = CampaignSources::embedded_paper();
+    src.campaign_text = src.campaign_text.replace(
+        "# modal_model = \"orwell-modes.json\"",
+        "modal_model = \"synthetic.json\"",
+    );
+    src.tables
+        .push(("synthetic.json".into(), native::to_json(&synthetic_modes())));
+    src.build().expect("campaign")
+}
+
+fn run(
+    c: &Campaign,
+    beta: f64,
+    lane: u32,
+    u3s: f64,
+    mph: f64,
+    record: u64,
+    history: Option<&mut History>,
+) -> wvbi_core::solver::JobResult {
+    let modal = job::campaign_modal_model(c).expect("modal");
+    let model = job::wind_model(c, beta, u3s).expect("wind model");
+    let speed = mph * 0.447_04;
+    let inputs = job::record_inputs(
+        c,
+        &model,
+        &modal,
+        beta,
+        u3s,
+        record,
+        job::samples_for(c, speed),
+    );
+    let veh = c.vehicle("vehicle1").unwrap();
+    let road = job::road_record(c, c.spec.numerics.kernels, veh.model.track_distance, record);
+    let j = Job {
+        scenario: Scenario {
+            beta_deg: beta,
+            lane,
+            u3s,
+            vehicle: "vehicle1".into(),
+        },
+        record,
+        speed,
+    };
+    job::simulate(c, &modal, &j, &inputs, &road, &[614.0], history).expect("simulate")
+}
+
+#[test]
+fn paper_case_runs_and_wind_drives_the_ratios() {
+    let c = campaign();
+    assert_eq!(c.vehicles.len(), 2);
+    let mut h = History::default();
+    let r = run(&c, 110.0, 4, 28.16, 50.0, 0, Some(&mut h));
+    let eg = r.eta_g.unwrap();
+    assert!(eg.value.is_finite() && eg.value > 0.1, "η_G {eg:?}");
+    // 50 mph over 250 + 1287 + 50 m.
+    assert_eq!(
+        r.steps,
+        ((1587.0 / (50.0 * 0.447_04)) / 0.01f64).floor() as usize + 1
+    );
+    // The side force grows from zero on the approach ramp and the maximum happens on the deck.
+    let es = r.eta_s.unwrap();
+    assert!(
+        es.x_m > 0.0 && es.x_m < 1287.0,
+        "η_s maximum at x = {}",
+        es.x_m
+    );
+    let eta_s = h.column("eta_s").unwrap();
+    assert!(
+        eta_s[0].abs() < 1e-12,
+        "no wind on the vehicle at t = 0: {}",
+        eta_s[0]
+    );
+    // Stronger wind, larger ratios (same record).
+    let strong = run(&c, 110.0, 4, 39.27, 50.0, 0, None);
+    assert!(strong.eta_g.unwrap().value > eg.value);
+    // Deterministic.
+    let again = run(&c, 110.0, 4, 28.16, 50.0, 0, None);
+    assert_eq!(again, r);
+}
+
+#[test]
+fn westbound_lane_and_symmetric_case_run() {
+    let c = campaign();
+    // β = 70° in Lane 1 (westbound, mirrored record of 110°) and β = 90° in Lane 1.
+    for (beta, lane) in [(70.0, 1), (90.0, 1), (90.0, 4)] {
+        let r = run(&c, beta, lane, 28.16, 40.0, 1, None);
+        let e = r.eta_g.unwrap();
+        assert!(
+            e.value.is_finite() && e.value > 0.05,
+            "β {beta} lane {lane}: {e:?}"
+        );
+        assert!(e.x_m >= -300.0 && e.x_m <= 1600.0);
+    }
+}
+
+#[test]
+fn halving_dt_changes_eta_by_less_than_one_percent() {
+    let c = campaign();
+    let mut fine_src = CampaignSources::embedded_paper();
+    fine_src.campaign_text = fine_src
+        .campaign_text
+        .replace(
+            "# modal_model = \"orwell-modes.json\"",
+            "modal_model = \"synthetic.json\"",
+        )
+        .replace(
+            "[solver]                    # paper §3.5, PHYSICS.md §3–7\ndt_s = 0.01",
+            "[solver]\ndt_s = 0.005",
+        );
+    fine_src
+        .tables
+        .push(("synthetic.json".into(), native::to_json(&synthetic_modes())));
+    let fine = fine_src.build().unwrap();
+    assert_eq!(fine.spec.solver.dt_s, 0.005);
+    let a = run(&c, 110.0, 4, 34.13, 50.0, 2, None);
+    let b = run(&fine, 110.0, 4, 34.13, 50.0, 2, None);
+    for (x, y, n) in [
+        (a.eta_o, b.eta_o, "η_o"),
+        (a.eta_s, b.eta_s, "η_s"),
+        (a.eta_y, b.eta_y, "η_y"),
+        (a.eta_g, b.eta_g, "η_G"),
+    ] {
+        let (x, y) = (x.unwrap().value, y.unwrap().value);
+        eprintln!(
+            "{n}: Δt 0.01 → {x:.5}, Δt 0.005 → {y:.5} ({:+.3} %)",
+            (x / y - 1.0) * 100.0
+        );
+        assert!((x / y - 1.0).abs() < 0.01, "{n}: {x} vs {y}");
+    }
+}
