@@ -45,7 +45,16 @@ pub fn load_modal(path: &Path) -> Result<ModalModel> {
             if value.get("simply_supported").is_some() {
                 Ok(BeamFile::parse(&file, &text)?)
             } else {
-                bail!("{file}: a bridge TOML needs a [simply_supported] table (the reference bridge's FE model is built by `wvbi bridge build` once its [structure] section exists)")
+                // A bridge geometry file: the project's FE model of its deck ([structure], or the
+                // reference bridge's defaults).
+                let bridge = wvbi_core::Bridge::parse(&file, &text)?;
+                let spec = bridge.spec.structure.clone().unwrap_or_default();
+                let (m, report) = wvbi_core::modal::fe::reference_modes(&bridge, &spec)
+                    .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
+                for g in &report.girders {
+                    tracing::info!(?g, "FE girder");
+                }
+                Ok(m)
             }
         }
         _ => bail!("{file}: not a modal folder, a native .json modal file or a bridge .toml"),
@@ -66,32 +75,50 @@ pub fn build(file: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// `wvbi bridge info MODES`: one line per mode.
+/// `wvbi bridge info MODES`: one line per mode. A closed pipe (`| head`) ends the listing quietly.
 pub fn info(path: &Path) -> Result<()> {
+    match write_info(path) {
+        Err(e)
+            if e.downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            Ok(())
+        }
+        other => other,
+    }
+}
+
+fn write_info(path: &Path) -> Result<()> {
+    use std::io::Write;
     let m = load_modal(path)?;
-    println!(
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
         "{}: {} modes, {} girder(s)",
         m.name,
         m.n_modes(),
         m.girders.len()
-    );
+    )?;
     for g in &m.girders {
-        println!(
+        writeln!(
+            out,
             "  girder {} at y = {} m: {} nodes, x from {} to {} m",
             g.name,
             g.y,
             g.x.len(),
             g.x[0],
             g.x[g.x.len() - 1]
-        );
+        )?;
     }
-    println!(
+    writeln!(
+        out,
         "{:>5} {:>10} {:>8} {:>9} {:>8} {:>10}",
         "mode", "f [Hz]", "ξ [%]", "kind", "girder", "peak x [m]"
-    );
+    )?;
     for n in 0..m.n_modes() {
         let (g, x) = peak(&m, n);
-        println!(
+        writeln!(
+            out,
             "{:>5} {:>10.4} {:>8.2} {:>9} {:>8} {:>10.1}",
             n + 1,
             m.modes[n].frequency_hz,
@@ -99,7 +126,7 @@ pub fn info(path: &Path) -> Result<()> {
             format!("{:?}", m.kind(n)).to_lowercase(),
             m.girders[g].name,
             x
-        );
+        )?;
     }
     Ok(())
 }

@@ -1,47 +1,10 @@
 //! End-to-end: the `wvbi inputs` commands on the shipped paper campaign, run as a real process.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::OnceLock;
+mod common;
 
-/// The workspace root.
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace root")
-        .to_path_buf()
-}
+use std::path::Path;
 
-/// Path of the `wvbi` binary of the same profile as this test, built on first use.
-fn wvbi() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test executable path");
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("target/<profile>")
-            .to_path_buf();
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-q", "-p", "wvbi-coordinator", "--bin", "wvbi"])
-            .current_dir(root());
-        if release {
-            cmd.arg("--release");
-        }
-        let status = cmd.status().expect("cargo runs");
-        assert!(status.success(), "building wvbi failed");
-        profile_dir.join("wvbi")
-    })
-}
-
-fn run(args: &[&str]) -> std::process::Output {
-    Command::new(wvbi())
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("wvbi runs")
-}
+use common::{root, run};
 
 /// Parses a .npy header: (descr, shape, data offset).
 fn npy_header(path: &Path) -> (String, Vec<usize>, usize) {

@@ -1,0 +1,65 @@
+//! The paper case on the reference bridge (β = 110°, Lane 4, U_3s = 28.16 m/s, vehicle 1, 50 mph,
+//! record 0): Δt and modal-truncation convergence of the accident ratios.
+
+use wvbi_core::job::{self, Job, Scenario};
+use wvbi_core::modal::ModalModel;
+use wvbi_core::solver::JobResult;
+use wvbi_core::{Campaign, CampaignSources};
+
+fn run(c: &Campaign, modal: &ModalModel) -> JobResult {
+    let (beta, u3s, speed) = (110.0, 28.16, 50.0 * 0.447_04);
+    let model = job::wind_model(c, beta, u3s).unwrap();
+    let inputs = job::record_inputs(c, &model, modal, beta, u3s, 0, job::samples_for(c, speed));
+    let veh = c.vehicle("vehicle1").unwrap();
+    let road = job::road_record(c, c.spec.numerics.kernels, veh.model.track_distance, 0);
+    let j = Job {
+        scenario: Scenario {
+            beta_deg: beta,
+            lane: 4,
+            u3s,
+            vehicle: "vehicle1".into(),
+        },
+        record: 0,
+        speed,
+    };
+    job::simulate(c, modal, &j, &inputs, &road, &[], None).unwrap()
+}
+
+fn etas(r: &JobResult) -> [f64; 4] {
+    [r.eta_o, r.eta_s, r.eta_y, r.eta_g].map(|m| m.unwrap().value)
+}
+
+#[test]
+fn paper_case_converges_in_dt_and_modes() {
+    let c = CampaignSources::embedded_paper().build().unwrap();
+    let modal = job::campaign_modal_model(&c).unwrap();
+    assert_eq!(modal.n_modes(), 74, "all modes ≤ 5 Hz of both girders");
+    let base = etas(&run(&c, &modal));
+    // Δt halved.
+    let mut fine = c.clone();
+    fine.spec.solver.dt_s = 0.005;
+    let half = etas(&run(&fine, &modal));
+    // Modes up to 4 Hz only.
+    let mut fewer = modal.clone();
+    fewer.truncate(4.0, usize::MAX);
+    let truncated = etas(&run(&c, &fewer));
+    for (i, name) in ["η_o", "η_s", "η_y", "η_G"].iter().enumerate() {
+        eprintln!(
+            "{name}: {:.5} (Δt 0.01, 74 modes), {:.5} (Δt 0.005, {:+.3} %), {:.5} (≤ 4 Hz, {} modes, {:+.3} %)",
+            base[i],
+            half[i],
+            (base[i] / half[i] - 1.0) * 100.0,
+            truncated[i],
+            fewer.n_modes(),
+            (truncated[i] / base[i] - 1.0) * 100.0
+        );
+        assert!(
+            (base[i] / half[i] - 1.0).abs() < 0.01,
+            "{name}: halving Δt changes it by more than 1 %"
+        );
+        assert!(
+            (truncated[i] / base[i] - 1.0).abs() < 0.01,
+            "{name}: the modes between 4 and 5 Hz change it by more than 1 %"
+        );
+    }
+}
