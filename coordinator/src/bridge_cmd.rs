@@ -112,20 +112,21 @@ fn write_info(path: &Path) -> Result<()> {
     }
     writeln!(
         out,
-        "{:>5} {:>10} {:>8} {:>9} {:>8} {:>10}",
+        "{:>5} {:>10} {:>8} {:>9} {:>8} {:>10}  span",
         "mode", "f [Hz]", "ξ [%]", "kind", "girder", "peak x [m]"
     )?;
     for n in 0..m.n_modes() {
         let (g, x) = peak(&m, n);
         writeln!(
             out,
-            "{:>5} {:>10.4} {:>8.2} {:>9} {:>8} {:>10.1}",
+            "{:>5} {:>10.4} {:>8.2} {:>9} {:>8} {:>10.1}  {}",
             n + 1,
             m.modes[n].frequency_hz,
             m.modes[n].damping * 100.0,
             format!("{:?}", m.kind(n)).to_lowercase(),
             m.girders[g].name,
-            x
+            x,
+            m.span_name(x).unwrap_or_else(|| "-".into())
         )?;
     }
     Ok(())

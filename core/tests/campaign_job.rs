@@ -62,6 +62,7 @@ fn synthetic_modes() -> ModalModel {
         ],
         modes,
         shapes,
+        supports: Vec::new(),
     }
 }
 

@@ -63,3 +63,29 @@ fn paper_case_converges_in_dt_and_modes() {
         );
     }
 }
+
+#[test]
+fn wind_band_limit_has_converged_for_the_accident_ratios() {
+    // The synthesis stops at f_max (docs/inputs.md): η must not move when f_max grows. Harmonics keep
+    // their phases when f_max changes, so only the added band differs between the runs.
+    let base = CampaignSources::embedded_paper().build().unwrap();
+    let modal = job::campaign_modal_model(&base).unwrap();
+    let at = |f_max: f64| {
+        let mut c = base.clone();
+        c.spec.wind.f_max_hz = f_max;
+        etas(&run(&c, &modal))
+    };
+    let (five, ten) = (at(5.0), at(10.0));
+    for (i, name) in ["η_o", "η_s", "η_y", "η_G"].iter().enumerate() {
+        eprintln!(
+            "{name}: f_max 5 Hz {:.5}, 10 Hz {:.5} ({:+.3} %)",
+            five[i],
+            ten[i],
+            (five[i] / ten[i] - 1.0) * 100.0
+        );
+        assert!(
+            (five[i] / ten[i] - 1.0).abs() < 0.01,
+            "{name}: doubling f_max changes it by more than 1 %"
+        );
+    }
+}

@@ -38,6 +38,7 @@ pub fn simply_supported(
         }],
         modes,
         shapes: vec![shapes],
+        supports: vec![0.0, l],
     }
 }
 

@@ -1333,6 +1333,7 @@ pub fn reference_modes(
         girders,
         modes,
         shapes,
+        supports: bridge.pier_x.clone(),
     };
     model.validate()?;
     Ok((

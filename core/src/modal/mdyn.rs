@@ -175,6 +175,7 @@ pub fn parse(t: &MdynTexts, name: &str) -> Result<ModalModel, MdynError> {
         }],
         modes,
         shapes: vec![shapes],
+        supports: Vec::new(),
     };
     m.validate()
         .map_err(|e| err("ModalInformation.txt", 0, e))?;

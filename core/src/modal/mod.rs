@@ -49,6 +49,8 @@ pub struct ModalModel {
     pub modes: Vec<Mode>,
     /// Layout: `shapes[g][mode][node][component]`, component 0 = p, 1 = h, 2 = α.
     pub shapes: Vec<Vec<f64>>,
+    /// x of the supports P1, P2, … (abutments and piers), when known; names the spans in reports.
+    pub supports: Vec<f64>,
 }
 
 /// Shape values of every mode at one point of a girder, ready to project forces.
@@ -176,6 +178,16 @@ impl ModalModel {
             self.shapes[g] = s;
         }
         self.modes = keep.iter().map(|&n| self.modes[n].clone()).collect();
+    }
+
+    /// The span a deck x lies in, as "P9–P10", when the supports are known.
+    pub fn span_name(&self, x: f64) -> Option<String> {
+        let s = &self.supports;
+        if s.len() < 2 || x < s[0] || x > s[s.len() - 1] {
+            return None;
+        }
+        let i = (s.partition_point(|&v| v <= x).max(1) - 1).min(s.len() - 2);
+        Some(format!("P{}–P{}", i + 1, i + 2))
     }
 
     /// Checks internal consistency (sizes, increasing node x, finite values).

@@ -22,6 +22,9 @@ struct File {
     name: String,
     girders: Vec<Girder>,
     modes: Vec<FileMode>,
+    /// x of the supports P1, P2, …, when known (optional).
+    #[serde(default)]
+    supports: Vec<f64>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -59,6 +62,7 @@ pub fn to_json(m: &ModalModel) -> String {
         name: m.name.clone(),
         girders: m.girders.clone(),
         modes,
+        supports: m.supports.clone(),
     };
     serde_json::to_string(&f).unwrap_or_default()
 }
@@ -111,6 +115,7 @@ pub fn from_json(file: &str, text: &str) -> Result<ModalModel, String> {
         girders: f.girders,
         modes,
         shapes,
+        supports: f.supports,
     };
     m.validate().map_err(|e| format!("{file}: {e}"))?;
     Ok(m)
