@@ -197,6 +197,7 @@ pub fn simulate(c: &Campaign, repeats: usize, json_out: bool) -> Result<()> {
             if mph == 50.0 {
                 out.insert("steps_per_s".into(), (r.steps as f64 / (ms / 1e3)).into());
                 out.insert("modes".into(), r.modes.into());
+                out.insert("active_modes".into(), r.active_modes.into());
                 out.insert("dof".into(), r.dof.into());
             }
         }
@@ -212,7 +213,10 @@ pub fn simulate(c: &Campaign, repeats: usize, json_out: bool) -> Result<()> {
         println!(
             "wvbi bench simulate — paper case (β = 110°, Lane 4, 28.16 m/s, vehicle 1), one thread"
         );
-        println!("  modes {}, DOF {}", result["modes"], result["dof"]);
+        println!(
+            "  modes {} ({} on the vehicle's girder are integrated; the other girder's are exactly decoupled), DOF {}",
+            result["modes"], result["active_modes"], result["dof"]
+        );
         println!(
             "  50 mph: {:>8.2} ms per simulation, {} steps (target ≤ 20 ms)",
             g("ms_per_simulation_50mph"),

@@ -170,8 +170,12 @@ pub struct JobResult {
     pub eta_g: Option<Maximum>,
     pub governing: Option<AccidentMode>,
     pub steps: usize,
+    /// DOFs integrated: the active modes and the vehicle's DOFs.
     pub dof: usize,
+    /// Modes of the bridge model.
     pub modes: usize,
+    /// Modes acting on the vehicle's girder (the others are exactly decoupled and skipped).
+    pub active_modes: usize,
 }
 
 /// Time histories: named columns, one row per step.
@@ -218,6 +222,9 @@ struct ModeOrder {
     perm: Vec<usize>,
     vertical: std::ops::Range<usize>,
     lateral: std::ops::Range<usize>,
+    /// Modes with any component on the girder; the others (e.g. the other girder's) are exactly
+    /// decoupled from the vehicle and are not integrated.
+    active: usize,
 }
 
 impl ModeOrder {
@@ -248,6 +255,7 @@ impl ModeOrder {
             perm,
             vertical: 0..a + bb,
             lateral: a..a + bb + cc,
+            active: a + bb + cc,
         }
     }
 }
@@ -338,7 +346,7 @@ pub fn simulate(
     let b = c.bridge;
     let veh = c.vehicle;
     let s = c.settings;
-    let (nm, nv, nc) = (b.n_modes(), veh.n_dof, veh.contacts.len());
+    let (nm_all, nv, nc) = (b.n_modes(), veh.n_dof, veh.contacts.len());
     let dt = s.dt_s;
     let (beta, gamma) = (s.newmark_beta, s.newmark_gamma);
     let a0 = 1.0 / (beta * dt * dt);
@@ -360,6 +368,10 @@ pub fn simulate(
 
     // Modes in solver order; every modal array below is in that order.
     let order = ModeOrder::new(b, c.girder);
+    // Only the modes acting on the vehicle's girder are integrated: a mode whose shapes vanish there
+    // (the other girder's) is neither loaded by the vehicle nor coupled to these modes, aeroelastically
+    // or otherwise, so it cannot change anything the vehicle feels.
+    let nm = order.active;
     let perm = &order.perm;
     let shapes = ContactShapes::new(b, c.girder, &order);
     let omega: Vec<f64> = perm.iter().map(|&n| b.omega(n)).collect();
@@ -370,28 +382,29 @@ pub fn simulate(
     // Off-diagonal aeroelastic terms (solver indices): (row, column, damping, stiffness).
     let mut coupling: Vec<(usize, usize, f64, f64)> = Vec::new();
     if let Some(ae) = c.aeroelastic {
-        let scale = (0..nm)
+        let scale = (0..nm_all)
             .map(|n| {
-                ae.damping[n * nm + n]
+                ae.damping[n * nm_all + n]
                     .abs()
-                    .max(ae.stiffness[n * nm + n].abs())
+                    .max(ae.stiffness[n * nm_all + n].abs())
             })
             .fold(0.0, f64::max);
         for i in 0..nm {
             let mi = perm[i];
-            c_modal[i] += ae.damping[mi * nm + mi];
-            k_modal[i] += ae.stiffness[mi * nm + mi];
+            c_modal[i] += ae.damping[mi * nm_all + mi];
+            k_modal[i] += ae.stiffness[mi * nm_all + mi];
             for j in 0..nm {
                 let mj = perm[j];
-                let (cd, kd) = (ae.damping[mi * nm + mj], ae.stiffness[mi * nm + mj]);
+                let (cd, kd) = (ae.damping[mi * nm_all + mj], ae.stiffness[mi * nm_all + mj]);
                 // Relative to the geometric mean of the two diagonal terms.
-                let local = (ae.damping[mi * nm + mi].abs() * ae.damping[mj * nm + mj].abs())
-                    .sqrt()
-                    .max(
-                        (ae.stiffness[mi * nm + mi].abs() * ae.stiffness[mj * nm + mj].abs())
-                            .sqrt(),
-                    )
-                    .max(1e-12 * scale);
+                let local = (ae.damping[mi * nm_all + mi].abs()
+                    * ae.damping[mj * nm_all + mj].abs())
+                .sqrt()
+                .max(
+                    (ae.stiffness[mi * nm_all + mi].abs() * ae.stiffness[mj * nm_all + mj].abs())
+                        .sqrt(),
+                )
+                .max(1e-12 * scale);
                 if i != j && cd.abs().max(kd.abs()) > ae.threshold * local {
                     coupling.push((i, j, cd, kd));
                 }
@@ -458,9 +471,55 @@ pub fn simulate(
         .map(|m| vec![0.0; m.len() * m.len()])
         .collect();
     let mut group_active = vec![false; groups.len()];
-    let mut s0_factor = s0.clone();
-    let s0_ok = nv == 0 || cholesky(&mut s0_factor, nv);
-    debug_assert!(s0_ok, "vehicle matrix is positive definite");
+    // The vehicle system is condensed on the DOFs that carry contacts (the wheels): the body block A is
+    // constant, so S = [A B; Bᵀ C − U] is solved through the Schur complement C − U − Bᵀ A⁻¹ B, whose
+    // constant part is precomputed; only the wheel block changes from step to step.
+    let mut wheel: Vec<usize> = veh.contacts.iter().filter_map(|ct| ct.dof).collect();
+    wheel.sort_unstable();
+    wheel.dedup();
+    let body: Vec<usize> = (0..nv)
+        .filter(|d| wheel.binary_search(d).is_err())
+        .collect();
+    let (nb, nw) = (body.len(), wheel.len());
+    let mut pos_w = vec![usize::MAX; nv];
+    for (k, &d) in wheel.iter().enumerate() {
+        pos_w[d] = k;
+    }
+    let mut a_fac: Vec<f64> = body
+        .iter()
+        .flat_map(|&i| body.iter().map(move |&j| (i, j)))
+        .map(|(i, j)| s0[i * nv + j])
+        .collect();
+    let a_ok = nb == 0 || cholesky(&mut a_fac, nb);
+    debug_assert!(a_ok, "vehicle body matrix is positive definite");
+    // A⁻¹B, column by column (row-major nb × nw).
+    let mut ainv_b = vec![0.0; nb * nw];
+    let mut colb = vec![0.0; nb];
+    for (k, &dw) in wheel.iter().enumerate() {
+        for (a, &db) in body.iter().enumerate() {
+            colb[a] = s0[db * nv + dw];
+        }
+        if nb > 0 {
+            cholesky_solve(&a_fac, nb, &mut colb);
+        }
+        for a in 0..nb {
+            ainv_b[a * nw + k] = colb[a];
+        }
+    }
+    let mut c0p = vec![0.0; nw * nw];
+    for (i, &di) in wheel.iter().enumerate() {
+        for (j, &dj) in wheel.iter().enumerate() {
+            let mut v0 = s0[di * nv + dj];
+            for (a, &db) in body.iter().enumerate() {
+                v0 -= s0[db * nv + di] * ainv_b[a * nw + j];
+            }
+            c0p[i * nw + j] = v0;
+        }
+    }
+    let mut c0p_factor = c0p.clone();
+    let c_ok = nw == 0 || cholesky(&mut c0p_factor, nw);
+    debug_assert!(c_ok, "vehicle wheel matrix is positive definite");
+    let (mut yb, mut xw, mut cw) = (vec![0.0; nb], vec![0.0; nw], vec![0.0; nw * nw]);
 
     // State and workspace (allocated once).
     let (mut q, mut qd, mut qdd) = (vec![0.0; nm], vec![0.0; nm], vec![0.0; nm]);
@@ -472,21 +531,21 @@ pub fn simulate(
     let mut road_r = vec![0.0; nc];
     let mut road_rd = vec![0.0; nc];
     let (mut rq, mut rv) = (vec![0.0; nm], vec![0.0; nv]);
-    let mut fq = vec![0.0; nm];
+    let mut fq = vec![0.0; nm_all];
     let mut gmat = vec![0.0; nc * nc];
     let mut hg = vec![0.0; nc * nc];
     let mut col = vec![0.0; nc];
     let mut g = vec![0.0; nc];
     let mut par = vec![0.0; nc];
-    let mut smat = vec![0.0; nv * nv];
     let mut y = vec![0.0; nm];
+    let mut upred = vec![0.0; nm];
     let mut z = vec![0.0; nc];
     let (mut q_new, mut v_new) = (vec![0.0; nm], vec![0.0; nv]);
     let mut force = vec![0.0; nc];
     // Probe rows in solver order: vertical at the lane centre and lateral, full length.
     let mut probe_rows = vec![0.0; c.probes.len() * 2 * nm];
     let lane_at = |sv: f64| b.locate(c.girder, deck_x(sv));
-    let mut tmp = vec![0.0; nm];
+    let mut tmp = vec![0.0; nm_all];
     for (p, &sp) in c.probes.iter().enumerate() {
         if let Some(at) = lane_at(sp) {
             b.vertical_row(at, c.lane_offset, &mut tmp);
@@ -687,9 +746,8 @@ pub fn simulate(
         fq.fill(0.0);
         forcing.bridge(step, t, &mut fq);
         for k in 0..nm {
-            rq[k] = fq[perm[k]]
-                + (a0 * q[k] + a2 * qd[k] + a3 * qdd[k])
-                + c_modal[k] * (a1 * q[k] + a4 * qd[k] + a5 * qdd[k]);
+            upred[k] = a1 * q[k] + a4 * qd[k] + a5 * qdd[k];
+            rq[k] = fq[perm[k]] + (a0 * q[k] + a2 * qd[k] + a3 * qdd[k]) + c_modal[k] * upred[k];
         }
         for &(i, j, cd, kd) in &coupling {
             let (qp, qdp) = (
@@ -726,9 +784,7 @@ pub fn simulate(
             let Some(d) = ct.dof else { continue };
             let mut pred = a1 * v[d] + a4 * vd[d] + a5 * vdd[d];
             if on_deck[ci] {
-                for (k, p) in r.clone().zip(row) {
-                    pred -= p * (a1 * q[k] + a4 * qd[k] + a5 * qdd[k]);
-                }
+                pred -= dot(row, &upred[r.clone()]);
             }
             let r_eff = match ct.direction {
                 ContactDirection::Vertical => ct.stiffness * road_r[ci] + ct.damping * road_rd[ci],
@@ -811,11 +867,23 @@ pub fn simulate(
                 par[i] = col[a];
             }
         }
-        // Vehicle system.
+        // Vehicle system, condensed on the wheel DOFs.
         if nv > 0 {
-            v_new.copy_from_slice(&rv);
+            for (k, &d) in body.iter().enumerate() {
+                yb[k] = rv[d];
+            }
+            if nb > 0 {
+                cholesky_solve(&a_fac, nb, &mut yb);
+            }
+            for (k, &d) in wheel.iter().enumerate() {
+                let mut r = rv[d];
+                for a in 0..nb {
+                    r -= s0[body[a] * nv + d] * yb[a];
+                }
+                xw[k] = r;
+            }
             if any_on_deck {
-                smat.copy_from_slice(&s0);
+                cw.copy_from_slice(&c0p);
                 for (gi, members) in groups.iter().enumerate() {
                     if !group_active[gi] {
                         continue;
@@ -824,20 +892,30 @@ pub fn simulate(
                         let Some(di) = veh.contacts[ci].dof else {
                             continue;
                         };
-                        v_new[di] += par[ci];
+                        xw[pos_w[di]] += par[ci];
                         for &cj in members {
                             let Some(dj) = veh.contacts[cj].dof else {
                                 continue;
                             };
-                            smat[di * nv + dj] -= hg[ci * nc + cj] * w[cj];
+                            cw[pos_w[di] * nw + pos_w[dj]] -= hg[ci * nc + cj] * w[cj];
                         }
                     }
                 }
-                let ok = cholesky(&mut smat, nv);
+                let ok = cholesky(&mut cw, nw);
                 debug_assert!(ok, "vehicle effective matrix is positive definite");
-                cholesky_solve(&smat, nv, &mut v_new);
+                cholesky_solve(&cw, nw, &mut xw);
             } else {
-                cholesky_solve(&s0_factor, nv, &mut v_new);
+                cholesky_solve(&c0p_factor, nw, &mut xw);
+            }
+            for (k, &d) in wheel.iter().enumerate() {
+                v_new[d] = xw[k];
+            }
+            for (a, &d) in body.iter().enumerate() {
+                let mut x = yb[a];
+                for k in 0..nw {
+                    x -= ainv_b[a * nw + k] * xw[k];
+                }
+                v_new[d] = x;
             }
         }
         // Modes: q = A⁻¹ (r_q + P W Eᵀ v).
@@ -927,6 +1005,7 @@ pub fn simulate(
         governing,
         steps: n_steps,
         dof: nm + nv,
-        modes: nm,
+        modes: nm_all,
+        active_modes: nm,
     }
 }
