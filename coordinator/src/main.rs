@@ -322,13 +322,7 @@ fn run(cli: Cli) -> Result<()> {
                     repeats,
                     json,
                 },
-        } => {
-            let c = match campaign {
-                Some(p) => inputs::load_campaign(&p)?,
-                None => wvbi_core::CampaignSources::embedded_paper().build()?,
-            };
-            bench::simulate(&c, repeats.max(1), json)
-        }
+        } => bench::simulate(&bench_campaign(campaign)?, repeats.max(1), json),
         Command::Bench {
             which:
                 BenchCommand::Inputs {
@@ -336,12 +330,14 @@ fn run(cli: Cli) -> Result<()> {
                     records,
                     json,
                 },
-        } => {
-            let c = match campaign {
-                Some(p) => inputs::load_campaign(&p)?,
-                None => wvbi_core::CampaignSources::embedded_paper().build()?,
-            };
-            bench::inputs(&c, records.max(1), json)
-        }
+        } => bench::inputs(&bench_campaign(campaign)?, records.max(1), json),
     }
+}
+
+/// The campaign a benchmark runs: the given file, or the embedded paper campaign.
+fn bench_campaign(path: Option<PathBuf>) -> Result<wvbi_core::Campaign> {
+    Ok(match path {
+        Some(p) => inputs::load_campaign(&p)?,
+        None => wvbi_core::CampaignSources::embedded_paper().build()?,
+    })
 }
