@@ -28,6 +28,15 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// What a campaign's matrix amounts to: scenarios, chains, jobs, records and a time estimate.
+    Plan {
+        file: PathBuf,
+        /// Cores to spread the estimate over (default: this machine's).
+        #[arg(long)]
+        cores: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Write a stochastic input record (wind field or road profile) as NumPy .npy + JSON.
     Inputs {
         #[command(subcommand)]
@@ -255,6 +264,56 @@ fn run(cli: Cli) -> Result<()> {
             out,
             stats,
         }),
+        Command::Plan { file, cores, json } => {
+            let c = inputs::load_campaign(&file)?;
+            let p = wvbi_core::plan::plan(&c);
+            if json {
+                println!("{}", serde_json::to_string(&p)?);
+                return Ok(());
+            }
+            if c.spec.matrix.is_none() {
+                anyhow::bail!("{}: the campaign has no [matrix] section", file.display());
+            }
+            let cores = cores
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                .max(1);
+            let hours = |s: f64| s / 3600.0;
+            println!("{}: {}", file.display(), c.spec.name);
+            println!("  scenarios (β, lane, gust, vehicle)  {:>10}", p.scenarios);
+            println!("  ladder chains (scenario, record)    {:>10}", p.chains);
+            println!("  speeds per ladder                   {:>10}", p.speeds);
+            println!(
+                "  jobs, worst case                    {:>10}",
+                p.jobs_worst_case
+            );
+            println!(
+                "  jobs, expected                      {:>10}  ({})",
+                p.jobs_expected,
+                if c.spec.policy.stop_at_first_accident {
+                    "ladders stop at the first accident: the paper's share of the worst case, before anything has run"
+                } else {
+                    "every speed of every ladder runs"
+                }
+            );
+            println!(
+                "  wind records                        {:>10}",
+                p.wind_records
+            );
+            println!(
+                "  road records                        {:>10}",
+                p.road_records
+            );
+            println!(
+                "  estimated time on {cores} core(s): {:.1} h expected, {:.1} h worst case (CPU {:.1} h / {:.1} h; from the reference benchmarks: {} µs per step, {} s per wind record)",
+                hours(p.cpu_seconds_expected) / cores as f64,
+                hours(p.cpu_seconds_worst_case) / cores as f64,
+                hours(p.cpu_seconds_expected),
+                hours(p.cpu_seconds_worst_case),
+                wvbi_core::plan::REFERENCE_SECONDS_PER_STEP * 1e6,
+                wvbi_core::plan::REFERENCE_SECONDS_PER_WIND_RECORD,
+            );
+            Ok(())
+        }
         Command::Bridge {
             which: BridgeCommand::Build { file, out },
         } => bridge_cmd::build(&file, &out),

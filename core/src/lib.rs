@@ -13,6 +13,7 @@ pub mod fft;
 pub mod job;
 pub mod loads;
 pub mod modal;
+pub mod plan;
 pub mod road;
 pub mod seeds;
 pub mod solver;

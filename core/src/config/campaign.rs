@@ -26,6 +26,11 @@ pub struct CampaignSpec {
     pub solver: super::solver::SolverSection,
     #[serde(default)]
     pub vehicles: Vec<super::solver::VehicleEntry>,
+    /// The campaign matrix (the farm runs it; single-case commands do not need it).
+    #[serde(default)]
+    pub matrix: Option<super::matrix::MatrixSpec>,
+    #[serde(default)]
+    pub policy: super::matrix::PolicySpec,
 }
 
 /// Settings that affect how numbers are computed, not what is computed.
@@ -391,6 +396,18 @@ impl Campaign {
                 lane_aero,
             });
         }
+        if let Some(m) = &spec.matrix {
+            validate_matrix(file, m, &bridge, &vehicles)?;
+        }
+        let p = &spec.policy;
+        check_range(file, "policy.lease_s", p.lease_s, 1.0, 86_400.0)?;
+        if !(1..=100).contains(&p.max_attempts) {
+            return Err(ConfigError::invalid(
+                file,
+                "policy.max_attempts",
+                format!("{} is out of range; allowed: 1 to 100", p.max_attempts),
+            ));
+        }
         Ok(Campaign {
             spec,
             bridge,
@@ -604,4 +621,119 @@ fn parse_coherence_table(file: &str, text: &str) -> Result<Vec<(f64, f64)>, Conf
         return Err(ConfigError::invalid(file, "table", "has no rows"));
     }
     Ok(pts)
+}
+
+fn validate_matrix(
+    file: &str,
+    m: &super::matrix::MatrixSpec,
+    bridge: &Bridge,
+    vehicles: &[CampaignVehicle],
+) -> Result<(), ConfigError> {
+    if m.cases.is_empty() {
+        return Err(ConfigError::invalid(
+            file,
+            "matrix.cases",
+            "needs at least one { lane, beta_deg } case",
+        ));
+    }
+    let lanes: Vec<String> = bridge.lanes.iter().map(|l| l.id.to_string()).collect();
+    let mut seen = Vec::new();
+    for (i, c) in m.cases.iter().enumerate() {
+        if bridge.lane(c.lane).is_err() {
+            return Err(ConfigError::invalid(
+                file,
+                format!("matrix.cases[{i}].lane"),
+                format!(
+                    "lane {} is not a lane of the bridge; allowed: {}",
+                    c.lane,
+                    lanes.join(", ")
+                ),
+            ));
+        }
+        if c.beta_deg.is_empty() {
+            return Err(ConfigError::invalid(
+                file,
+                format!("matrix.cases[{i}].beta_deg"),
+                "needs at least one angle",
+            ));
+        }
+        for (k, &b) in c.beta_deg.iter().enumerate() {
+            check_range(
+                file,
+                &format!("matrix.cases[{i}].beta_deg[{k}]"),
+                b,
+                10.0,
+                170.0,
+            )?;
+            let key = (c.lane, crate::seeds::milli(b));
+            if seen.contains(&key) {
+                return Err(ConfigError::invalid(
+                    file,
+                    format!("matrix.cases[{i}].beta_deg[{k}]"),
+                    format!("lane {} at {b}° is listed twice", c.lane),
+                ));
+            }
+            seen.push(key);
+        }
+    }
+    if m.gusts_m_s.is_empty() {
+        return Err(ConfigError::invalid(
+            file,
+            "matrix.gusts_m_s",
+            "needs at least one gust level",
+        ));
+    }
+    for (k, &g) in m.gusts_m_s.iter().enumerate() {
+        check_range(file, &format!("matrix.gusts_m_s[{k}]"), g, 0.1, 250.0)?;
+        if m.gusts_m_s[..k]
+            .iter()
+            .any(|&x| crate::seeds::milli(x) == crate::seeds::milli(g))
+        {
+            return Err(ConfigError::invalid(
+                file,
+                format!("matrix.gusts_m_s[{k}]"),
+                format!("{g} is listed twice"),
+            ));
+        }
+    }
+    if m.vehicles.is_empty() {
+        return Err(ConfigError::invalid(
+            file,
+            "matrix.vehicles",
+            "needs at least one vehicle",
+        ));
+    }
+    let names: Vec<&str> = vehicles.iter().map(|v| v.name.as_str()).collect();
+    for (k, v) in m.vehicles.iter().enumerate() {
+        if !names.contains(&v.as_str()) {
+            return Err(ConfigError::invalid(
+                file,
+                format!("matrix.vehicles[{k}]"),
+                format!(
+                    "`{v}` is not a [[vehicles]] entry; allowed: {}",
+                    names.join(", ")
+                ),
+            ));
+        }
+    }
+    let s = &m.speeds;
+    check_range(file, "matrix.speeds.from", s.from, 1e-3, 500.0)?;
+    check_range(file, "matrix.speeds.to", s.to, s.from, 500.0)?;
+    check_range(file, "matrix.speeds.step", s.step, 1e-3, 500.0)?;
+    let top = s.values().last().copied().unwrap_or(s.from) * s.unit.to_m_s();
+    if top > 150.0 {
+        return Err(ConfigError::invalid(
+            file,
+            "matrix.speeds.to",
+            "speeds above 150 m/s are not allowed",
+        ));
+    }
+    if m.records == 0 || m.records > 1_000_000 {
+        return Err(ConfigError::invalid(
+            file,
+            "matrix.records",
+            format!("{} is out of range; allowed: 1 to 1000000", m.records),
+        ));
+    }
+    Ok(())
 }

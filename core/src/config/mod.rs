@@ -3,6 +3,7 @@
 
 pub mod bridge;
 pub mod campaign;
+pub mod matrix;
 pub mod solver;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,109 @@
+//! The campaign matrix and policies (DESIGN.md §1, §3; paper §3.5): which wind angles on which lanes,
+//! gust levels, vehicles, the driving-speed ladder and the number of records.
+//!
+//! ```toml
+//! [matrix]
+//! cases = [ { lane = 1, beta_deg = [45, 50, 60, 70, 80, 90] }, { lane = 4, beta_deg = [90, 100, 110] } ]
+//! gusts_m_s = [16.83, 22.21, 28.16, 34.13, 39.27]   # nominal U_3s levels
+//! vehicles = ["vehicle1", "vehicle2"]
+//! speeds = { from = 20, to = 80, step = 5, unit = "mph" }
+//! records = 100
+//!
+//! [policy]
+//! stop_at_first_accident = true   # the paper's procedure
+//! lease_s = 300
+//! max_attempts = 3
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+/// `[matrix]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MatrixSpec {
+    pub cases: Vec<CaseSpec>,
+    /// Nominal 3-s gust levels U_3s, m/s.
+    pub gusts_m_s: Vec<f64>,
+    /// Vehicle names from `[[vehicles]]`.
+    pub vehicles: Vec<String>,
+    pub speeds: SpeedLadder,
+    /// Records per scenario (the same record indices for every scenario).
+    pub records: u64,
+}
+
+/// Wind angles simulated on one lane.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseSpec {
+    pub lane: u32,
+    pub beta_deg: Vec<f64>,
+}
+
+/// Unit of the speed ladder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedUnit {
+    Mph,
+    Kmh,
+    MS,
+}
+
+impl SpeedUnit {
+    /// Metres per second per unit.
+    pub fn to_m_s(self) -> f64 {
+        match self {
+            SpeedUnit::Mph => 0.447_04,
+            SpeedUnit::Kmh => 1.0 / 3.6,
+            SpeedUnit::MS => 1.0,
+        }
+    }
+}
+
+/// The driving-speed ladder from, from + step, …, to (inclusive).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedLadder {
+    pub from: f64,
+    pub to: f64,
+    pub step: f64,
+    pub unit: SpeedUnit,
+}
+
+impl SpeedLadder {
+    /// The ladder's speeds in its unit, ascending.
+    pub fn values(&self) -> Vec<f64> {
+        let n = ((self.to - self.from) / self.step + 1e-9).floor() as usize + 1;
+        (0..n).map(|i| self.from + i as f64 * self.step).collect()
+    }
+
+    /// The ladder's speeds in m/s.
+    pub fn values_m_s(&self) -> Vec<f64> {
+        self.values()
+            .into_iter()
+            .map(|v| v * self.unit.to_m_s())
+            .collect()
+    }
+}
+
+/// `[policy]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicySpec {
+    /// Release the next speed of a ladder only after a safe one, and stop at the first accident (paper
+    /// §2 step 4, §3.5). Off: every speed of every ladder runs.
+    pub stop_at_first_accident: bool,
+    /// How long a worker holds a leased job before it returns to the queue, s.
+    pub lease_s: f64,
+    /// Attempts before a failing job is parked as failed.
+    pub max_attempts: u32,
+}
+
+impl Default for PolicySpec {
+    fn default() -> Self {
+        PolicySpec {
+            stop_at_first_accident: true,
+            lease_s: 300.0,
+            max_attempts: 3,
+        }
+    }
+}
