@@ -1,0 +1,590 @@
+//! The campaign scheduler as a synchronous state machine with an explicit `now` (STYLE.md: HyperQueue's
+//! `tako`): no sockets, no clock, no database, so every rule is unit-tested directly. The coordinator's
+//! async shell feeds it requests and persists what it returns.
+//!
+//! Units of work (DESIGN.md §3): a *chain* is one (scenario, record) with its ladder of driving speeds;
+//! a *job* is one (chain, speed). Rules:
+//!
+//! - **Ladder.** With `stop_at_first_accident` the next speed of a chain is released only after the
+//!   previous one came back safe (η_G < 1); the chain ends at its first accident. Otherwise every speed
+//!   is released at once.
+//! - **Order.** Ready jobs are leased lowest record index first, then scenario, then speed, so that early
+//!   records of every scenario complete first and partial results mean something.
+//! - **Quotas.** Each scenario runs records 0..quota; a quota can grow while the campaign runs.
+//! - **Affinity.** A worker that holds wind records is offered jobs on those records first.
+//! - **Leases.** A lease expires at its deadline and the job returns to the queue with its attempt count;
+//!   after `max_attempts` attempts it is parked as failed with its last error. A result is stored once:
+//!   reports for a finished job are duplicates; a late report from an expired lease is accepted if the
+//!   job has no result yet. Nothing regresses a finished job.
+//! - **Critical speed (PHYSICS.md §7).** V_c of a chain is the highest safe speed below its first
+//!   accident, 0 if the lowest speed already fails, and the top speed flagged *censored* if none fails.
+
+use std::collections::{BTreeSet, HashMap, HashSet};
+
+/// Milliseconds since the Unix epoch (the scheduler never reads a clock).
+pub type Millis = i64;
+
+/// A job: index of its chain and of its speed on the ladder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct JobKey {
+    pub chain: u32,
+    pub speed: u16,
+}
+
+/// Where a job is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobState {
+    /// Not yet released (its ladder has not reached it).
+    Waiting,
+    Ready {
+        attempts: u32,
+    },
+    Leased {
+        worker: u64,
+        attempt: u32,
+        deadline: Millis,
+    },
+    Done {
+        eta_g: f64,
+    },
+    /// The ladder stopped below this speed: it will never run.
+    Skipped,
+    Failed {
+        attempts: u32,
+        error: String,
+    },
+}
+
+/// A chain's critical speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CriticalSpeed {
+    /// Highest safe speed (index into the ladder) below the first accident; `None` when the lowest speed
+    /// already fails (V_c = 0).
+    Found(Option<u16>),
+    /// No speed failed: V_c is the top speed, censored.
+    Censored,
+}
+
+/// Scheduler settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Policy {
+    pub stop_at_first_accident: bool,
+    pub lease_ms: Millis,
+    pub max_attempts: u32,
+}
+
+/// A lease handed to a worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Lease {
+    pub job: JobKey,
+    pub attempt: u32,
+    pub deadline: Millis,
+}
+
+/// What happened to a report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReportOutcome {
+    Accepted,
+    /// The job already had a result; this one is ignored.
+    Duplicate,
+    /// The job is not part of the campaign.
+    Unknown,
+}
+
+/// The scheduler state.
+pub struct Scheduler {
+    policy: Policy,
+    speeds: u16,
+    /// Per chain: (scenario, record).
+    chains: Vec<(u32, u64)>,
+    /// Wind record id of each scenario's records: chains of scenarios with the same id share records.
+    wind_group: Vec<u32>,
+    quota: Vec<u64>,
+    jobs: HashMap<JobKey, JobState>,
+    /// Ready jobs by (record, scenario, speed, chain).
+    ready: BTreeSet<(u64, u32, u16, u32)>,
+    critical: HashMap<u32, CriticalSpeed>,
+    chain_of: HashMap<(u32, u64), u32>,
+}
+
+impl Scheduler {
+    /// A campaign with `wind_group[s]` the wind-record group of scenario s, `quota[s]` its records and
+    /// `speeds` rungs per ladder.
+    pub fn new(policy: Policy, wind_group: Vec<u32>, quota: Vec<u64>, speeds: u16) -> Self {
+        let mut s = Scheduler {
+            policy,
+            speeds,
+            chains: Vec::new(),
+            wind_group,
+            quota: vec![0; quota.len()],
+            jobs: HashMap::new(),
+            ready: BTreeSet::new(),
+            critical: HashMap::new(),
+            chain_of: HashMap::new(),
+        };
+        for (sc, q) in quota.into_iter().enumerate() {
+            s.grow_quota(sc as u32, q);
+        }
+        s
+    }
+
+    /// Raises scenario `sc`'s record quota to `records` (never lowers it); new chains are released.
+    pub fn grow_quota(&mut self, sc: u32, records: u64) {
+        let old = self.quota[sc as usize];
+        for r in old..records {
+            let chain = self.chains.len() as u32;
+            self.chains.push((sc, r));
+            self.chain_of.insert((sc, r), chain);
+            for sp in 0..self.speeds {
+                let released = sp == 0 || !self.policy.stop_at_first_accident;
+                let st = if released {
+                    JobState::Ready { attempts: 0 }
+                } else {
+                    JobState::Waiting
+                };
+                if released {
+                    self.ready.insert((r, sc, sp, chain));
+                }
+                self.jobs.insert(JobKey { chain, speed: sp }, st);
+            }
+        }
+        self.quota[sc as usize] = self.quota[sc as usize].max(records);
+    }
+
+    /// The chain of (scenario, record).
+    pub fn chain(&self, scenario: u32, record: u64) -> Option<u32> {
+        self.chain_of.get(&(scenario, record)).copied()
+    }
+
+    /// (scenario, record) of a chain.
+    pub fn chain_info(&self, chain: u32) -> (u32, u64) {
+        self.chains[chain as usize]
+    }
+
+    pub fn state(&self, job: JobKey) -> Option<&JobState> {
+        self.jobs.get(&job)
+    }
+
+    /// The wind record (group, record) of a chain.
+    pub fn wind_record(&self, chain: u32) -> (u32, u64) {
+        let (sc, r) = self.chains[chain as usize];
+        (self.wind_group[sc as usize], r)
+    }
+
+    /// Leases up to `max` ready jobs to `worker`, those on wind records it holds first.
+    pub fn lease(
+        &mut self,
+        worker: u64,
+        now: Millis,
+        max: usize,
+        held: &HashSet<(u32, u64)>,
+    ) -> Vec<Lease> {
+        self.expire(now);
+        let mut picked: Vec<(u64, u32, u16, u32)> = Vec::new();
+        if !held.is_empty() {
+            for &k in &self.ready {
+                if picked.len() == max {
+                    break;
+                }
+                if held.contains(&(self.wind_group[k.1 as usize], k.0)) {
+                    picked.push(k);
+                }
+            }
+        }
+        for &k in &self.ready {
+            if picked.len() == max {
+                break;
+            }
+            if !picked.contains(&k) {
+                picked.push(k);
+            }
+        }
+        let deadline = now + self.policy.lease_ms;
+        let mut out = Vec::with_capacity(picked.len());
+        for k in picked {
+            self.ready.remove(&k);
+            let job = JobKey {
+                chain: k.3,
+                speed: k.2,
+            };
+            let attempts = match self.jobs.get(&job) {
+                Some(JobState::Ready { attempts }) => *attempts,
+                _ => continue,
+            };
+            let attempt = attempts + 1;
+            self.jobs.insert(
+                job,
+                JobState::Leased {
+                    worker,
+                    attempt,
+                    deadline,
+                },
+            );
+            out.push(Lease {
+                job,
+                attempt,
+                deadline,
+            });
+        }
+        out
+    }
+
+    /// Extends the leases a worker still holds; returns the new deadline.
+    pub fn heartbeat(&mut self, worker: u64, now: Millis, jobs: &[JobKey]) -> Millis {
+        let deadline = now + self.policy.lease_ms;
+        for j in jobs {
+            if let Some(JobState::Leased {
+                worker: w,
+                deadline: d,
+                ..
+            }) = self.jobs.get_mut(j)
+            {
+                if *w == worker {
+                    *d = deadline;
+                }
+            }
+        }
+        deadline
+    }
+
+    /// Returns expired leases to the queue (or parks them after `max_attempts`); the count returned.
+    pub fn expire(&mut self, now: Millis) -> usize {
+        let expired: Vec<(JobKey, u32)> = self
+            .jobs
+            .iter()
+            .filter_map(|(k, s)| match s {
+                JobState::Leased {
+                    attempt, deadline, ..
+                } if *deadline <= now => Some((*k, *attempt)),
+                _ => None,
+            })
+            .collect();
+        for (k, attempt) in &expired {
+            self.requeue(*k, *attempt, "lease expired".into());
+        }
+        expired.len()
+    }
+
+    fn requeue(&mut self, job: JobKey, attempts: u32, error: String) {
+        if attempts >= self.policy.max_attempts {
+            self.jobs.insert(job, JobState::Failed { attempts, error });
+        } else {
+            let (sc, r) = self.chains[job.chain as usize];
+            self.jobs.insert(job, JobState::Ready { attempts });
+            self.ready.insert((r, sc, job.speed, job.chain));
+        }
+    }
+
+    /// A worker reports a result (η_G) for a job it was leased (or whose lease expired).
+    pub fn complete(&mut self, job: JobKey, eta_g: f64) -> ReportOutcome {
+        let Some(st) = self.jobs.get(&job) else {
+            return ReportOutcome::Unknown;
+        };
+        match st {
+            JobState::Done { .. } => return ReportOutcome::Duplicate,
+            // Never released or leased: no worker can have computed it.
+            JobState::Waiting | JobState::Skipped => return ReportOutcome::Unknown,
+            _ => {}
+        }
+        if let JobState::Ready { .. } = st {
+            let (sc, r) = self.chains[job.chain as usize];
+            self.ready.remove(&(r, sc, job.speed, job.chain));
+        }
+        self.jobs.insert(job, JobState::Done { eta_g });
+        self.advance_ladder(job.chain);
+        ReportOutcome::Accepted
+    }
+
+    /// A worker reports a failure; retryable failures return to the queue until `max_attempts`.
+    pub fn fail(&mut self, job: JobKey, attempt: u32, error: String, retryable: bool) {
+        match self.jobs.get(&job) {
+            Some(JobState::Leased { attempt: a, .. }) if *a == attempt => {
+                let attempts = if retryable {
+                    attempt
+                } else {
+                    self.policy.max_attempts
+                };
+                self.requeue(job, attempts, error);
+            }
+            _ => {} // stale: the job moved on (re-leased, finished or parked)
+        }
+    }
+
+    /// Puts parked failed jobs back in the queue with fresh attempts (`wvbi retry --failed`).
+    pub fn retry_failed(&mut self) -> usize {
+        let failed: Vec<JobKey> = self
+            .jobs
+            .iter()
+            .filter(|(_, s)| matches!(s, JobState::Failed { .. }))
+            .map(|(k, _)| *k)
+            .collect();
+        for k in &failed {
+            self.requeue(*k, 0, String::new());
+        }
+        failed.len()
+    }
+
+    /// Releases the next rung after a safe result, stops the ladder at an accident, and records V_c.
+    fn advance_ladder(&mut self, chain: u32) {
+        let n = self.speeds;
+        let eta = |s: &Self, sp: u16| match s.jobs.get(&JobKey { chain, speed: sp }) {
+            Some(JobState::Done { eta_g }) => Some(*eta_g),
+            _ => None,
+        };
+        // Walk the ladder from the bottom while results are known.
+        let mut first_accident = None;
+        let mut all_known = true;
+        for sp in 0..n {
+            match eta(self, sp) {
+                Some(e) if e >= 1.0 => {
+                    first_accident = Some(sp);
+                    break;
+                }
+                Some(_) => {}
+                None => {
+                    all_known = false;
+                    if self.policy.stop_at_first_accident {
+                        if let Some(JobState::Waiting) = self.jobs.get(&JobKey { chain, speed: sp })
+                        {
+                            let (sc, r) = self.chains[chain as usize];
+                            self.jobs.insert(
+                                JobKey { chain, speed: sp },
+                                JobState::Ready { attempts: 0 },
+                            );
+                            self.ready.insert((r, sc, sp, chain));
+                        }
+                    }
+                    break;
+                }
+            }
+        }
+        if let Some(a) = first_accident {
+            self.critical
+                .insert(chain, CriticalSpeed::Found(a.checked_sub(1)));
+            if self.policy.stop_at_first_accident {
+                for sp in a + 1..n {
+                    let k = JobKey { chain, speed: sp };
+                    if let Some(JobState::Waiting) = self.jobs.get(&k) {
+                        self.jobs.insert(k, JobState::Skipped);
+                    }
+                }
+            }
+        } else if all_known {
+            self.critical.insert(chain, CriticalSpeed::Censored);
+        }
+    }
+
+    /// V_c of a chain once its ladder has decided it.
+    pub fn critical_speed(&self, chain: u32) -> Option<CriticalSpeed> {
+        self.critical.get(&chain).copied()
+    }
+
+    /// Jobs by state: (waiting, ready, leased, done, skipped, failed).
+    pub fn counts(&self) -> [usize; 6] {
+        let mut c = [0; 6];
+        for s in self.jobs.values() {
+            c[match s {
+                JobState::Waiting => 0,
+                JobState::Ready { .. } => 1,
+                JobState::Leased { .. } => 2,
+                JobState::Done { .. } => 3,
+                JobState::Skipped => 4,
+                JobState::Failed { .. } => 5,
+            }] += 1;
+        }
+        c
+    }
+
+    /// Whether nothing is left to run.
+    pub fn finished(&self) -> bool {
+        let [w, r, l, ..] = self.counts();
+        w + r + l == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn policy(stop: bool) -> Policy {
+        Policy {
+            stop_at_first_accident: stop,
+            lease_ms: 1000,
+            max_attempts: 3,
+        }
+    }
+
+    fn none() -> HashSet<(u32, u64)> {
+        HashSet::new()
+    }
+
+    #[test]
+    fn ladder_releases_lazily_and_stops_at_the_first_accident() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 5);
+        assert_eq!(s.counts(), [4, 1, 0, 0, 0, 0]);
+        let etas = [0.2, 0.5, 1.3];
+        for (i, e) in etas.iter().enumerate() {
+            let l = s.lease(1, 0, 10, &none());
+            assert_eq!(l.len(), 1, "only one rung is released at a time");
+            assert_eq!(l[0].job.speed, i as u16);
+            assert_eq!(s.complete(l[0].job, *e), ReportOutcome::Accepted);
+        }
+        // Accident at rung 2: V_c is rung 1, rungs 3 and 4 never run.
+        assert_eq!(s.critical_speed(0), Some(CriticalSpeed::Found(Some(1))));
+        assert_eq!(s.counts(), [0, 0, 0, 3, 2, 0]);
+        assert!(s.finished());
+        assert!(s.lease(1, 0, 10, &none()).is_empty());
+    }
+
+    #[test]
+    fn critical_speed_zero_and_censored() {
+        let mut s = Scheduler::new(policy(true), vec![0, 0], vec![1, 1], 3);
+        // Scenario 0 fails at the lowest speed; scenario 1 never fails.
+        let l = s.lease(1, 0, 10, &none());
+        assert_eq!(l.len(), 2);
+        let c0 = s.chain(0, 0).unwrap();
+        let c1 = s.chain(1, 0).unwrap();
+        s.complete(
+            JobKey {
+                chain: c0,
+                speed: 0,
+            },
+            1.5,
+        );
+        assert_eq!(s.critical_speed(c0), Some(CriticalSpeed::Found(None)));
+        s.complete(
+            JobKey {
+                chain: c1,
+                speed: 0,
+            },
+            0.1,
+        );
+        for sp in 1..3 {
+            let l = s.lease(1, 0, 10, &none());
+            assert_eq!(
+                l,
+                vec![Lease {
+                    job: JobKey {
+                        chain: c1,
+                        speed: sp
+                    },
+                    attempt: 1,
+                    deadline: 1000
+                }]
+            );
+            s.complete(l[0].job, 0.1);
+        }
+        assert_eq!(s.critical_speed(c1), Some(CriticalSpeed::Censored));
+        // Without early stopping every rung runs and V_c is still decided.
+        let mut t = Scheduler::new(policy(false), vec![0], vec![1], 3);
+        let l = t.lease(1, 0, 10, &none());
+        assert_eq!(l.len(), 3);
+        t.complete(l[2].job, 2.0);
+        t.complete(l[0].job, 0.5);
+        assert_eq!(t.critical_speed(0), None, "rung 1 is still unknown");
+        t.complete(l[1].job, 0.9);
+        assert_eq!(t.critical_speed(0), Some(CriticalSpeed::Found(Some(1))));
+    }
+
+    #[test]
+    fn expired_leases_return_and_attempts_are_capped() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 2);
+        let l = s.lease(7, 0, 1, &none());
+        assert_eq!(l[0].attempt, 1);
+        // Before the deadline nothing comes back; a heartbeat extends it.
+        assert_eq!(s.expire(999), 0);
+        assert_eq!(s.heartbeat(7, 500, &[l[0].job]), 1500);
+        assert_eq!(s.expire(1200), 0);
+        assert_eq!(s.expire(1500), 1);
+        let l2 = s.lease(8, 1500, 1, &none());
+        assert_eq!((l2[0].job, l2[0].attempt), (l[0].job, 2));
+        // The first worker's late report is accepted: no result existed yet.
+        assert_eq!(s.complete(l[0].job, 0.3), ReportOutcome::Accepted);
+        // The second worker's report of the same job is a duplicate and changes nothing.
+        assert_eq!(s.complete(l2[0].job, 9.9), ReportOutcome::Duplicate);
+        assert_eq!(s.state(l[0].job), Some(&JobState::Done { eta_g: 0.3 }));
+        // A job that keeps timing out is parked after three attempts.
+        let next = JobKey { chain: 0, speed: 1 };
+        for (i, t0) in [2000, 4000, 6000].into_iter().enumerate() {
+            let l = s.lease(9, t0, 1, &none());
+            assert_eq!((l[0].job, l[0].attempt), (next, i as u32 + 1));
+        }
+        assert_eq!(s.expire(10_000), 1);
+        assert!(matches!(
+            s.state(next),
+            Some(JobState::Failed { attempts: 3, .. })
+        ));
+        assert!(s.lease(9, 10_000, 1, &none()).is_empty());
+        assert_eq!(s.retry_failed(), 1);
+        assert_eq!(s.lease(9, 10_000, 1, &none())[0].attempt, 1);
+    }
+
+    #[test]
+    fn unreleased_rungs_cannot_be_reported() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 3);
+        assert_eq!(
+            s.complete(JobKey { chain: 0, speed: 2 }, 0.1),
+            ReportOutcome::Unknown
+        );
+        assert_eq!(
+            s.complete(JobKey { chain: 5, speed: 0 }, 0.1),
+            ReportOutcome::Unknown
+        );
+        assert_eq!(
+            s.state(JobKey { chain: 0, speed: 2 }),
+            Some(&JobState::Waiting)
+        );
+    }
+
+    #[test]
+    fn failures_retry_or_park() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 1);
+        let l = s.lease(1, 0, 1, &none());
+        s.fail(l[0].job, 1, "worker lost its cache".into(), true);
+        let l = s.lease(1, 0, 1, &none());
+        assert_eq!(l[0].attempt, 2);
+        // A stale failure report (old attempt) is ignored.
+        s.fail(l[0].job, 1, "stale".into(), false);
+        assert!(matches!(
+            s.state(l[0].job),
+            Some(JobState::Leased { attempt: 2, .. })
+        ));
+        s.fail(l[0].job, 2, "bad input".into(), false);
+        assert_eq!(
+            s.state(l[0].job),
+            Some(&JobState::Failed {
+                attempts: 3,
+                error: "bad input".into()
+            })
+        );
+    }
+
+    #[test]
+    fn early_records_of_every_scenario_first_and_affinity() {
+        // Two scenarios (wind groups 0 and 1), three records each, one speed.
+        let mut s = Scheduler::new(policy(false), vec![0, 1], vec![3, 3], 1);
+        let l = s.lease(1, 0, 2, &none());
+        let got: Vec<(u32, u64)> = l.iter().map(|x| s.chain_info(x.job.chain)).collect();
+        assert_eq!(
+            got,
+            vec![(0, 0), (1, 0)],
+            "record 0 of both scenarios before record 1 of either"
+        );
+        // A worker holding wind record (group 1, record 2) gets that job first.
+        let held: HashSet<(u32, u64)> = [(1, 2)].into_iter().collect();
+        let l = s.lease(2, 0, 1, &held);
+        assert_eq!(s.chain_info(l[0].job.chain), (1, 2));
+        assert_eq!(s.wind_record(l[0].job.chain), (1, 2));
+    }
+
+    #[test]
+    fn quotas_grow_while_running() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 2);
+        let l = s.lease(1, 0, 5, &none());
+        assert_eq!(l.len(), 1);
+        s.grow_quota(0, 3);
+        s.grow_quota(0, 2); // never lowers
+        assert_eq!(s.counts()[1], 2, "records 1 and 2 released");
+        assert!(s.chain(0, 2).is_some() && s.chain(0, 3).is_none());
+    }
+}
