@@ -204,10 +204,7 @@ pub fn simulate(
         coefficients: veh.aero_for(sc.lane),
         front_start_s: start_s + front,
         front_offset: front,
-        sin_cos_beta: (
-            sc.beta_deg.to_radians().sin(),
-            sc.beta_deg.to_radians().cos(),
-        ),
+        sin_cos_beta: libm::sincos(sc.beta_deg.to_radians()),
     };
     let forcing = CaseForcing {
         deck: &inputs.deck,

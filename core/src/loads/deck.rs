@@ -110,7 +110,7 @@ pub fn deck_wind_loads(
         "deck loads need a deck-frame record"
     );
     let nm = modal.n_modes();
-    let (sb, cb) = (beta_deg.to_radians().sin(), beta_deg.to_radians().cos());
+    let (sb, cb) = libm::sincos(beta_deg.to_radians());
     let c = aero.coefficients.at(0.0);
     let rho = aero.air_density;
     let deck: Vec<usize> = (0..field.n_points)

@@ -81,7 +81,8 @@ impl VehicleWind<'_> {
         }
         let rel = self.speed - u_par;
         let ur2 = rel * rel + u_perp * u_perp;
-        let psi = u_perp.abs().atan2(rel).to_degrees();
+        // libm (pure Rust) rather than the platform's atan2, which picks FMA code on some CPUs.
+        let psi = libm::atan2(u_perp.abs(), rel).to_degrees();
         let c = self.coefficients.at(psi);
         let q = 0.5 * self.air_density * ur2 * self.area;
         let side = if u_perp < 0.0 { -1.0 } else { 1.0 };

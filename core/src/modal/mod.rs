@@ -74,11 +74,29 @@ impl ModalModel {
 
     /// Where x falls on girder g, or `None` off the girder.
     pub fn locate(&self, girder: usize, x: f64) -> Option<ShapeAt> {
+        self.locate_from(girder, x, None)
+    }
+
+    /// Like [`locate`](Self::locate), starting the search at node `hint` (the previous position of a point
+    /// that moves monotonically), which makes it O(1) per step.
+    #[inline]
+    pub fn locate_from(&self, girder: usize, x: f64, hint: Option<usize>) -> Option<ShapeAt> {
         let xs = &self.girders[girder].x;
         if xs.len() < 2 || x < xs[0] || x > xs[xs.len() - 1] {
             return None;
         }
-        let i = (xs.partition_point(|&v| v <= x).max(1) - 1).min(xs.len() - 2);
+        let last = xs.len() - 2;
+        let i = match hint {
+            Some(h) if h <= last && xs[h] <= x => {
+                let mut i = h;
+                while i < last && xs[i + 1] <= x {
+                    i += 1;
+                }
+                i
+            }
+            Some(h) if h <= last && h > 0 && xs[h - 1] <= x => h - 1,
+            _ => (xs.partition_point(|&v| v <= x).max(1) - 1).min(last),
+        };
         let weight = (x - xs[i]) / (xs[i + 1] - xs[i]);
         Some(ShapeAt {
             girder,

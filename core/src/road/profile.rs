@@ -168,6 +168,16 @@ impl RoadProfile {
         v[i] + t * (v[i + 1] - v[i])
     }
 
+    /// (elevation, slope) of a track at x in one lookup.
+    #[inline]
+    pub fn elevation_slope(&self, track: Track, x: f64) -> (f64, f64) {
+        let v = self.track(track);
+        let s = (x / self.dx).clamp(0.0, (v.len() - 1) as f64);
+        let i = (s.floor() as usize).min(v.len().saturating_sub(2));
+        let slope = (v[i + 1] - v[i]) / self.dx;
+        (v[i] + (s - i as f64) * (v[i + 1] - v[i]), slope)
+    }
+
     /// Slope dz/dx of a track at x (of the linear interpolant).
     pub fn slope(&self, track: Track, x: f64) -> f64 {
         let v = self.track(track);

@@ -585,18 +585,22 @@ pub fn simulate(
     let mu = s.friction;
 
     // Geometry and road of the contacts at time t: fills the rows, on_deck and the road.
+    let mut node_hint = vec![usize::MAX; nc];
     let locate = |t: f64,
                   phi: &mut [f64],
                   on_deck: &mut [bool],
                   road_r: &mut [f64],
-                  road_rd: &mut [f64]| {
+                  road_rd: &mut [f64],
+                  node_hint: &mut [usize]| {
         let s_cg = c.start_s + c.speed * t;
         for (ci, ct) in veh.contacts.iter().enumerate() {
             let sc = s_cg + ct.x_offset;
             let r = range[ci].clone();
             let row = &mut phi[ci * nm + r.start..ci * nm + r.end];
-            match lane_at(sc) {
+            let hint = node_hint[ci];
+            match b.locate_from(c.girder, deck_x(sc), (hint != usize::MAX).then_some(hint)) {
                 Some(at) => {
+                    node_hint[ci] = at.node;
                     on_deck[ci] = true;
                     match ct.direction {
                         ContactDirection::Vertical => {
@@ -623,7 +627,14 @@ pub fn simulate(
 
     // Initial state: the vehicle in static equilibrium on the road at t = 0, the bridge at rest (or at
     // the given static state).
-    let s_cg0 = locate(0.0, &mut phi, &mut on_deck, &mut road_r, &mut road_rd);
+    let s_cg0 = locate(
+        0.0,
+        &mut phi,
+        &mut on_deck,
+        &mut road_r,
+        &mut road_rd,
+        &mut node_hint,
+    );
     if nv > 0 {
         let mut k0 = veh.stiffness.clone();
         let mut f0 = vec![0.0; nv];
@@ -741,7 +752,14 @@ pub fn simulate(
 
     for step in 1..n_steps {
         let t = step as f64 * dt;
-        let s_cg = locate(t, &mut phi, &mut on_deck, &mut road_r, &mut road_rd);
+        let s_cg = locate(
+            t,
+            &mut phi,
+            &mut on_deck,
+            &mut road_r,
+            &mut road_rd,
+            &mut node_hint,
+        );
         // Right-hand side.
         fq.fill(0.0);
         forcing.bridge(step, t, &mut fq);

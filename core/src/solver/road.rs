@@ -44,8 +44,7 @@ impl Road<'_> {
                     TrackSide::Windward => Track::Windward,
                     TrackSide::Leeward => Track::Leeward,
                 };
-                let x = s - origin_s;
-                (profile.elevation(t, x), profile.slope(t, x))
+                profile.elevation_slope(t, s - origin_s)
             }
             Road::Table {
                 s: xs,
