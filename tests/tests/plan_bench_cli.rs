@@ -1,0 +1,63 @@
+//! End-to-end: `wvbi plan` and the benchmark commands' JSON (keys and counts; timings are printed by
+//! the benchmarks, never asserted).
+
+mod common;
+
+use common::run;
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let o = run(args);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("one JSON object")
+}
+
+#[test]
+fn plan_of_the_paper_campaign() {
+    let p = json(&["plan", "examples/paper.toml", "--json"]);
+    assert_eq!(p["scenarios"], 120);
+    assert_eq!(p["jobs_worst_case"], 156_000);
+    assert_eq!(p["wind_records"], 3_000);
+    let o = run(&["plan", "examples/paper.toml"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("estimated time on"));
+}
+
+#[test]
+fn benchmarks_report_their_figures() {
+    let b = json(&["bench", "inputs", "--records", "1", "--json"]);
+    for k in [
+        "wind_first_record_s",
+        "wind_next_record_s",
+        "road_pair_s",
+        "record_bytes",
+        "peak_rss_mb",
+    ] {
+        assert!(
+            b[k].as_f64().is_some_and(|v| v > 0.0),
+            "bench inputs: {k} = {}",
+            b[k]
+        );
+    }
+    assert_eq!(b["points"], 124);
+    let s = json(&["bench", "simulate", "--repeats", "1", "--json"]);
+    for k in [
+        "ms_per_simulation_50mph",
+        "ms_per_simulation_20mph",
+        "steps_per_s",
+    ] {
+        assert!(
+            s[k].as_f64().is_some_and(|v| v > 0.0),
+            "bench simulate: {k} = {}",
+            s[k]
+        );
+    }
+    assert_eq!(s["steps_50mph"], 7101);
+    assert_eq!(s["steps_20mph"], 17751);
+    assert_eq!(s["modes"], 74);
+    assert!(s["eta_g_50mph"]
+        .as_f64()
+        .is_some_and(|v| v > 0.1 && v < 5.0));
+}
