@@ -21,6 +21,9 @@
 
 use std::collections::{BTreeSet, HashMap, HashSet};
 
+/// Order key of a ready job: (record, scenario, speed, chain).
+type ReadyKey = (u64, u32, u16, u32);
+
 /// Milliseconds since the Unix epoch (the scheduler never reads a clock).
 pub type Millis = i64;
 
@@ -102,7 +105,11 @@ pub struct Scheduler {
     quota: Vec<u64>,
     jobs: HashMap<JobKey, JobState>,
     /// Ready jobs by (record, scenario, speed, chain).
-    ready: BTreeSet<(u64, u32, u16, u32)>,
+    ready: BTreeSet<ReadyKey>,
+    /// The same ready jobs by wind record (group, record), for affinity.
+    ready_by_record: HashMap<(u32, u64), BTreeSet<ReadyKey>>,
+    /// Lease deadlines, so that expiry costs O(expired) instead of a scan of every job.
+    deadlines: BTreeSet<(Millis, JobKey)>,
     critical: HashMap<u32, CriticalSpeed>,
     chain_of: HashMap<(u32, u64), u32>,
 }
@@ -119,6 +126,8 @@ impl Scheduler {
             quota: vec![0; quota.len()],
             jobs: HashMap::new(),
             ready: BTreeSet::new(),
+            ready_by_record: HashMap::new(),
+            deadlines: BTreeSet::new(),
             critical: HashMap::new(),
             chain_of: HashMap::new(),
         };
@@ -143,12 +152,36 @@ impl Scheduler {
                     JobState::Waiting
                 };
                 if released {
-                    self.ready.insert((r, sc, sp, chain));
+                    self.push_ready((r, sc, sp, chain));
                 }
                 self.jobs.insert(JobKey { chain, speed: sp }, st);
             }
         }
         self.quota[sc as usize] = self.quota[sc as usize].max(records);
+    }
+
+    fn push_ready(&mut self, k: ReadyKey) {
+        self.ready.insert(k);
+        let g = self.wind_group[k.1 as usize];
+        self.ready_by_record.entry((g, k.0)).or_default().insert(k);
+    }
+
+    fn pop_ready(&mut self, k: &ReadyKey) {
+        self.ready.remove(k);
+        let g = self.wind_group[k.1 as usize];
+        if let Some(set) = self.ready_by_record.get_mut(&(g, k.0)) {
+            set.remove(k);
+            if set.is_empty() {
+                self.ready_by_record.remove(&(g, k.0));
+            }
+        }
+    }
+
+    /// Removes a job's lease deadline, if it has one.
+    fn drop_deadline(&mut self, job: JobKey) {
+        if let Some(JobState::Leased { deadline, .. }) = self.jobs.get(&job) {
+            self.deadlines.remove(&(*deadline, job));
+        }
     }
 
     /// The chain of (scenario, record).
@@ -180,17 +213,18 @@ impl Scheduler {
         held: &HashSet<(u32, u64)>,
     ) -> Vec<Lease> {
         self.expire(now);
-        let mut picked: Vec<(u64, u32, u16, u32)> = Vec::new();
+        let mut picked: Vec<ReadyKey> = Vec::new();
         if !held.is_empty() {
-            for &k in &self.ready {
-                if picked.len() == max {
-                    break;
-                }
-                if held.contains(&(self.wind_group[k.1 as usize], k.0)) {
-                    picked.push(k);
+            let mut candidates: Vec<ReadyKey> = Vec::new();
+            for rec in held {
+                if let Some(set) = self.ready_by_record.get(rec) {
+                    candidates.extend(set.iter().take(max));
                 }
             }
+            candidates.sort_unstable();
+            picked.extend(candidates.into_iter().take(max));
         }
+
         for &k in &self.ready {
             if picked.len() == max {
                 break;
@@ -202,7 +236,7 @@ impl Scheduler {
         let deadline = now + self.policy.lease_ms;
         let mut out = Vec::with_capacity(picked.len());
         for k in picked {
-            self.ready.remove(&k);
+            self.pop_ready(&k);
             let job = JobKey {
                 chain: k.3,
                 speed: k.2,
@@ -220,6 +254,7 @@ impl Scheduler {
                     deadline,
                 },
             );
+            self.deadlines.insert((deadline, job));
             out.push(Lease {
                 job,
                 attempt,
@@ -240,7 +275,9 @@ impl Scheduler {
             }) = self.jobs.get_mut(j)
             {
                 if *w == worker {
+                    self.deadlines.remove(&(*d, *j));
                     *d = deadline;
+                    self.deadlines.insert((deadline, *j));
                 }
             }
         }
@@ -249,29 +286,34 @@ impl Scheduler {
 
     /// Returns expired leases to the queue (or parks them after `max_attempts`); the count returned.
     pub fn expire(&mut self, now: Millis) -> usize {
-        let expired: Vec<(JobKey, u32)> = self
-            .jobs
-            .iter()
-            .filter_map(|(k, s)| match s {
-                JobState::Leased {
-                    attempt, deadline, ..
-                } if *deadline <= now => Some((*k, *attempt)),
-                _ => None,
-            })
-            .collect();
-        for (k, attempt) in &expired {
-            self.requeue(*k, *attempt, "lease expired".into());
+        let mut n = 0;
+        while let Some(&(d, job)) = self.deadlines.first() {
+            if d > now {
+                break;
+            }
+            self.deadlines.pop_first();
+            if let Some(JobState::Leased {
+                attempt, deadline, ..
+            }) = self.jobs.get(&job)
+            {
+                if *deadline == d {
+                    let attempt = *attempt;
+                    self.requeue(job, attempt, "lease expired".into());
+                    n += 1;
+                }
+            }
         }
-        expired.len()
+        n
     }
 
     fn requeue(&mut self, job: JobKey, attempts: u32, error: String) {
+        self.drop_deadline(job);
         if attempts >= self.policy.max_attempts {
             self.jobs.insert(job, JobState::Failed { attempts, error });
         } else {
             let (sc, r) = self.chains[job.chain as usize];
             self.jobs.insert(job, JobState::Ready { attempts });
-            self.ready.insert((r, sc, job.speed, job.chain));
+            self.push_ready((r, sc, job.speed, job.chain));
         }
     }
 
@@ -288,8 +330,9 @@ impl Scheduler {
         }
         if let JobState::Ready { .. } = st {
             let (sc, r) = self.chains[job.chain as usize];
-            self.ready.remove(&(r, sc, job.speed, job.chain));
+            self.pop_ready(&(r, sc, job.speed, job.chain));
         }
+        self.drop_deadline(job);
         self.jobs.insert(job, JobState::Done { eta_g });
         self.advance_ladder(job.chain);
         ReportOutcome::Accepted
@@ -351,7 +394,7 @@ impl Scheduler {
                                 JobKey { chain, speed: sp },
                                 JobState::Ready { attempts: 0 },
                             );
-                            self.ready.insert((r, sc, sp, chain));
+                            self.push_ready((r, sc, sp, chain));
                         }
                     }
                     break;
