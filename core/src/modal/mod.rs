@@ -139,22 +139,6 @@ impl ModalModel {
             .collect()
     }
 
-    /// Like [`vertical_row`](Self::vertical_row) for the listed modes only (others are left as they are).
-    #[inline]
-    pub fn vertical_row_for(&self, at: ShapeAt, offset: f64, modes: &[usize], out: &mut [f64]) {
-        for &n in modes {
-            out[n] = self.shape(at, n, 1) + offset * self.shape(at, n, 2);
-        }
-    }
-
-    /// Like [`lateral_row`](Self::lateral_row) for the listed modes only.
-    #[inline]
-    pub fn lateral_row_for(&self, at: ShapeAt, modes: &[usize], out: &mut [f64]) {
-        for &n in modes {
-            out[n] = self.shape(at, n, 0);
-        }
-    }
-
     /// The dominant component of mode n (largest Σ shape² over nodes; torsion weighted by a radius of
     /// gyration of 4 m so that rotations compare with displacements).
     pub fn kind(&self, n: usize) -> ModeKind {
