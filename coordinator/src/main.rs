@@ -2,6 +2,7 @@
 
 mod bench;
 mod bridge_cmd;
+mod farm_cmd;
 mod inputs;
 mod npy;
 mod simulate;
@@ -53,6 +54,112 @@ enum Command {
     Bench {
         #[command(subcommand)]
         which: BenchCommand,
+    },
+    /// Run a whole campaign on this machine: the coordinator and a local worker, a progress bar with
+    /// ETA. Running it again on the same database resumes; nothing finished is redone.
+    Run {
+        file: PathBuf,
+        /// The campaign database (default: <campaign name>.wvbi.sqlite in the current directory).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Solver threads of the local worker (default: all cores).
+        #[arg(long)]
+        workers: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Serve a campaign to workers over gRPC. The first line on stdout is the bound address.
+    Serve {
+        file: PathBuf,
+        /// IP:PORT to listen on (port 0: any free port).
+        #[arg(long)]
+        listen: String,
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// The token workers must present (default: read from, or generated into, <db>.token).
+        #[arg(long, conflicts_with = "token_file")]
+        token: Option<String>,
+        /// A file whose first line is the token.
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// PEM certificate chain for TLS.
+        #[arg(long, requires = "tls_key")]
+        tls_cert: Option<PathBuf>,
+        /// PEM private key for TLS.
+        #[arg(long, requires = "tls_cert")]
+        tls_key: Option<PathBuf>,
+        /// Allow a non-loopback address without TLS (the token and results travel in clear text).
+        #[arg(long)]
+        insecure: bool,
+    },
+    /// Where a campaign stands: jobs by state, per-scenario progress, workers, rate and ETA.
+    Status {
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Print again every 2 s until the campaign is complete.
+        #[arg(long)]
+        watch: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Stored results: η maxima per job, or with --vc the critical speed V_c per record.
+    Results {
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long)]
+        beta: Option<f64>,
+        #[arg(long)]
+        lane: Option<u32>,
+        /// U_3s gust level, m/s.
+        #[arg(long)]
+        gust: Option<f64>,
+        #[arg(long)]
+        vehicle: Option<String>,
+        #[arg(long)]
+        record: Option<u64>,
+        /// V_c per (scenario, record) instead of η per job.
+        #[arg(long)]
+        vc: bool,
+        #[arg(long, conflicts_with = "json")]
+        csv: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Jobs parked as failed, with their errors.
+    Failed {
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long, conflicts_with = "json")]
+        csv: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Put jobs parked as failed back in the queue (the running coordinator, or the next one to start,
+    /// picks the request up).
+    Retry {
+        /// Retry every failed job (required: the only kind of retry there is).
+        #[arg(long, required = true)]
+        failed: bool,
+        #[arg(long)]
+        db: Option<PathBuf>,
+    },
+    /// A consistent copy of a campaign database, also while a coordinator runs on it.
+    Backup {
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// A worker in the benchmark's no-op mode (started by `wvbi bench farm`).
+    #[command(hide = true)]
+    BenchWorker {
+        #[arg(long)]
+        coordinator: String,
+        #[arg(long)]
+        token: String,
+        #[arg(long, default_value_t = 1000)]
+        batch: usize,
     },
 }
 
@@ -149,7 +256,13 @@ struct SimulateArgs {
     bridge: Option<PathBuf>,
     /// A vehicle of the campaign by name (campaign form), or a vehicle TOML file (validation form).
     #[arg(long)]
-    vehicle: String,
+    vehicle: Option<String>,
+    /// Replay form: the campaign database holding the job.
+    #[arg(long, requires = "job", conflicts_with_all = ["campaign", "bridge"])]
+    db: Option<PathBuf>,
+    /// Replay form: the job id (as `wvbi results` lists it).
+    #[arg(long)]
+    job: Option<u64>,
     #[arg(long, conflicts_with = "speed_mph")]
     speed_kmh: Option<f64>,
     #[arg(long)]
@@ -175,6 +288,19 @@ struct SimulateArgs {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// The coordinator alone: no-op worker processes over loopback gRPC, every result committed.
+    Farm {
+        #[arg(long, default_value_t = 85_000)]
+        jobs: u64,
+        /// Worker processes.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        /// Jobs per lease.
+        #[arg(long, default_value_t = 1000)]
+        batch: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// One simulation of the paper case at 50 and 20 mph on one thread.
     Simulate {
         /// Campaign file (default: the embedded examples/paper.toml).
@@ -320,7 +446,16 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bridge {
             which: BridgeCommand::Info { modes },
         } => bridge_cmd::info(&modes),
+        Command::Simulate(a) if a.job.is_some() => farm_cmd::replay(
+            a.db,
+            a.job.unwrap_or(0),
+            a.out.as_deref(),
+            a.summary_json.as_deref(),
+        ),
         Command::Simulate(a) => {
+            let Some(vehicle) = a.vehicle else {
+                anyhow::bail!("give --vehicle (a campaign vehicle's name, or a vehicle file)");
+            };
             let speed_mps = match (a.speed_kmh, a.speed_mph) {
                 (Some(k), None) => k / 3.6,
                 (None, Some(m)) => m * 0.447_04,
@@ -346,7 +481,7 @@ fn run(cli: Cli) -> Result<()> {
                     lane,
                     gust,
                     record,
-                    vehicle: a.vehicle,
+                    vehicle,
                     speed_mps,
                     probes,
                     probe_names: a.probe_x,
@@ -363,7 +498,7 @@ fn run(cli: Cli) -> Result<()> {
             let bridge_start = bridge_cmd::load_modal(&bridge)?.girders[0].x[0];
             simulate::validation(&simulate::ValidationArgs {
                 bridge,
-                vehicle: PathBuf::from(a.vehicle),
+                vehicle: PathBuf::from(vehicle),
                 speed_mps,
                 road: (a.road != "flat").then(|| PathBuf::from(&a.road)),
                 dt: a.dt,
@@ -390,6 +525,79 @@ fn run(cli: Cli) -> Result<()> {
                     json,
                 },
         } => bench::inputs(&bench_campaign(campaign)?, records.max(1), json),
+        Command::Bench {
+            which:
+                BenchCommand::Farm {
+                    jobs,
+                    workers,
+                    batch,
+                    json,
+                },
+        } => farm_cmd::bench_farm(jobs.max(1), workers, batch.max(1), json),
+        Command::BenchWorker {
+            coordinator,
+            token,
+            batch,
+        } => farm_cmd::bench_worker(coordinator, token, batch),
+        Command::Run {
+            file,
+            db,
+            workers,
+            quiet,
+        } => farm_cmd::run(&file, db, workers, quiet),
+        Command::Serve {
+            file,
+            listen,
+            db,
+            token,
+            token_file,
+            tls_cert,
+            tls_key,
+            insecure,
+        } => farm_cmd::serve(farm_cmd::ServeArgs {
+            file,
+            listen,
+            db,
+            token,
+            token_file,
+            tls_cert,
+            tls_key,
+            insecure,
+        }),
+        Command::Status { db, watch, json } => farm_cmd::status(db, watch, json),
+        Command::Results {
+            db,
+            beta,
+            lane,
+            gust,
+            vehicle,
+            record,
+            vc,
+            csv,
+            json,
+        } => farm_cmd::results(
+            db,
+            farm_cmd::Filter {
+                beta,
+                lane,
+                gust,
+                vehicle,
+                record,
+            },
+            vc,
+            format(csv, json),
+        ),
+        Command::Failed { db, csv, json } => farm_cmd::failed(db, format(csv, json)),
+        Command::Retry { failed: _, db } => farm_cmd::retry(db),
+        Command::Backup { db, out } => farm_cmd::backup(db, &out),
+    }
+}
+
+fn format(csv: bool, json: bool) -> farm_cmd::Format {
+    match (csv, json) {
+        (true, _) => farm_cmd::Format::Csv,
+        (_, true) => farm_cmd::Format::Json,
+        _ => farm_cmd::Format::Table,
     }
 }
 

@@ -112,6 +112,24 @@ pub struct Scheduler {
     deadlines: BTreeSet<(Millis, JobKey)>,
     critical: HashMap<u32, CriticalSpeed>,
     chain_of: HashMap<(u32, u64), u32>,
+    /// Jobs by state, indexed as [`Scheduler::counts`].
+    counts: [usize; 6],
+    changed_jobs: Vec<JobKey>,
+    changed_chains: Vec<u32>,
+    /// Attempts of waiting jobs while [`Scheduler::restore`] walks the ladders.
+    restored_attempts: HashMap<JobKey, u32>,
+}
+
+/// Index of a state in [`Scheduler::counts`].
+fn state_index(s: &JobState) -> usize {
+    match s {
+        JobState::Waiting => 0,
+        JobState::Ready { .. } => 1,
+        JobState::Leased { .. } => 2,
+        JobState::Done { .. } => 3,
+        JobState::Skipped => 4,
+        JobState::Failed { .. } => 5,
+    }
 }
 
 impl Scheduler {
@@ -130,10 +148,83 @@ impl Scheduler {
             deadlines: BTreeSet::new(),
             critical: HashMap::new(),
             chain_of: HashMap::new(),
+            counts: [0; 6],
+            changed_jobs: Vec::new(),
+            changed_chains: Vec::new(),
+            restored_attempts: HashMap::new(),
         };
         for (sc, q) in quota.into_iter().enumerate() {
             s.grow_quota(sc as u32, q);
         }
+        s
+    }
+
+    /// Rebuilds the state of a campaign from what the store holds: `chains[i]` is (scenario, record) of
+    /// chain i, and `known` the jobs that have a result or were parked as failed, with the attempts of
+    /// every other job that was ever leased. Everything else starts waiting, and every ladder is walked
+    /// again, so that a campaign extended with new speeds or records resumes where it stands: leases
+    /// of a previous run are void (their late reports are still accepted), skipped rungs are
+    /// re-derived, and V_c is recomputed.
+    pub fn restore(
+        policy: Policy,
+        wind_group: Vec<u32>,
+        speeds: u16,
+        chains: &[(u32, u64)],
+        known: impl IntoIterator<Item = (JobKey, JobState)>,
+    ) -> Self {
+        let n_sc = wind_group.len();
+        let mut s = Scheduler::new(policy, wind_group, vec![0; n_sc], speeds);
+        for (i, &(sc, r)) in chains.iter().enumerate() {
+            s.chains.push((sc, r));
+            s.chain_of.insert((sc, r), i as u32);
+            s.quota[sc as usize] = s.quota[sc as usize].max(r + 1);
+            for sp in 0..speeds {
+                s.set(
+                    JobKey {
+                        chain: i as u32,
+                        speed: sp,
+                    },
+                    JobState::Waiting,
+                );
+            }
+        }
+        for (k, st) in known {
+            if (k.chain as usize) < chains.len() && k.speed < speeds {
+                let st = match st {
+                    JobState::Done { .. } | JobState::Failed { .. } => st,
+                    JobState::Ready { attempts }
+                    | JobState::Leased {
+                        attempt: attempts, ..
+                    } => JobState::Ready { attempts },
+                    JobState::Waiting | JobState::Skipped => JobState::Waiting,
+                };
+                s.set(k, st);
+            }
+        }
+        for chain in 0..chains.len() as u32 {
+            let (sc, r) = s.chains[chain as usize];
+            for sp in 0..speeds {
+                let k = JobKey { chain, speed: sp };
+                // Without early stopping every open rung is ready; with it, the walk below releases one.
+                let attempts = match s.jobs.get(&k) {
+                    Some(JobState::Ready { attempts }) => Some(*attempts),
+                    Some(JobState::Waiting) => Some(0),
+                    _ => None,
+                };
+                if let Some(attempts) = attempts {
+                    if !policy.stop_at_first_accident {
+                        s.set(k, JobState::Ready { attempts });
+                        s.push_ready((r, sc, sp, chain));
+                    } else if attempts > 0 {
+                        // Keep the attempt count, but let the ladder decide whether it is released.
+                        s.set(k, JobState::Waiting);
+                        s.restored_attempts.insert(k, attempts);
+                    }
+                }
+            }
+            s.advance_ladder(chain);
+        }
+        s.restored_attempts.clear();
         s
     }
 
@@ -154,7 +245,7 @@ impl Scheduler {
                 if released {
                     self.push_ready((r, sc, sp, chain));
                 }
-                self.jobs.insert(JobKey { chain, speed: sp }, st);
+                self.set(JobKey { chain, speed: sp }, st);
             }
         }
         self.quota[sc as usize] = self.quota[sc as usize].max(records);
@@ -246,7 +337,7 @@ impl Scheduler {
                 _ => continue,
             };
             let attempt = attempts + 1;
-            self.jobs.insert(
+            self.set(
                 job,
                 JobState::Leased {
                     worker,
@@ -264,24 +355,55 @@ impl Scheduler {
         out
     }
 
-    /// Extends the leases a worker still holds; returns the new deadline.
-    pub fn heartbeat(&mut self, worker: u64, now: Millis, jobs: &[JobKey]) -> Millis {
+    /// Extends the leases a worker still holds; returns the new deadline and the jobs of `jobs` it no
+    /// longer holds (expired and leased again, finished, or never its own).
+    pub fn heartbeat(
+        &mut self,
+        worker: u64,
+        now: Millis,
+        jobs: &[JobKey],
+    ) -> (Millis, Vec<JobKey>) {
+        self.expire(now);
         let deadline = now + self.policy.lease_ms;
+        let mut cancelled = Vec::new();
         for j in jobs {
-            if let Some(JobState::Leased {
-                worker: w,
-                deadline: d,
-                ..
-            }) = self.jobs.get_mut(j)
-            {
-                if *w == worker {
+            match self.jobs.get_mut(j) {
+                Some(JobState::Leased {
+                    worker: w,
+                    deadline: d,
+                    ..
+                }) if *w == worker => {
                     self.deadlines.remove(&(*d, *j));
                     *d = deadline;
                     self.deadlines.insert((deadline, *j));
+                    self.changed_jobs.push(*j);
+                }
+                _ => cancelled.push(*j),
+            }
+        }
+        (deadline, cancelled)
+    }
+
+    /// Hands back jobs a worker leased and will not finish (it is shutting down): they are ready again at
+    /// once (the next lease is a new attempt, but a release never parks a job). Returns how many were
+    /// released.
+    pub fn release(&mut self, worker: u64, jobs: &[JobKey]) -> usize {
+        let mut n = 0;
+        for &j in jobs {
+            if let Some(&JobState::Leased {
+                worker: w, attempt, ..
+            }) = self.jobs.get(&j)
+            {
+                if w == worker {
+                    self.drop_deadline(j);
+                    let (sc, r) = self.chains[j.chain as usize];
+                    self.set(j, JobState::Ready { attempts: attempt });
+                    self.push_ready((r, sc, j.speed, j.chain));
+                    n += 1;
                 }
             }
         }
-        deadline
+        n
     }
 
     /// Returns expired leases to the queue (or parks them after `max_attempts`); the count returned.
@@ -309,10 +431,10 @@ impl Scheduler {
     fn requeue(&mut self, job: JobKey, attempts: u32, error: String) {
         self.drop_deadline(job);
         if attempts >= self.policy.max_attempts {
-            self.jobs.insert(job, JobState::Failed { attempts, error });
+            self.set(job, JobState::Failed { attempts, error });
         } else {
             let (sc, r) = self.chains[job.chain as usize];
-            self.jobs.insert(job, JobState::Ready { attempts });
+            self.set(job, JobState::Ready { attempts });
             self.push_ready((r, sc, job.speed, job.chain));
         }
     }
@@ -333,7 +455,7 @@ impl Scheduler {
             self.pop_ready(&(r, sc, job.speed, job.chain));
         }
         self.drop_deadline(job);
-        self.jobs.insert(job, JobState::Done { eta_g });
+        self.set(job, JobState::Done { eta_g });
         self.advance_ladder(job.chain);
         ReportOutcome::Accepted
     }
@@ -390,10 +512,9 @@ impl Scheduler {
                         if let Some(JobState::Waiting) = self.jobs.get(&JobKey { chain, speed: sp })
                         {
                             let (sc, r) = self.chains[chain as usize];
-                            self.jobs.insert(
-                                JobKey { chain, speed: sp },
-                                JobState::Ready { attempts: 0 },
-                            );
+                            let k = JobKey { chain, speed: sp };
+                            let attempts = self.restored_attempts.get(&k).copied().unwrap_or(0);
+                            self.set(k, JobState::Ready { attempts });
                             self.push_ready((r, sc, sp, chain));
                         }
                     }
@@ -402,19 +523,49 @@ impl Scheduler {
             }
         }
         if let Some(a) = first_accident {
-            self.critical
-                .insert(chain, CriticalSpeed::Found(a.checked_sub(1)));
+            self.decide(chain, Some(CriticalSpeed::Found(a.checked_sub(1))));
             if self.policy.stop_at_first_accident {
                 for sp in a + 1..n {
                     let k = JobKey { chain, speed: sp };
                     if let Some(JobState::Waiting) = self.jobs.get(&k) {
-                        self.jobs.insert(k, JobState::Skipped);
+                        self.set(k, JobState::Skipped);
                     }
                 }
             }
         } else if all_known {
-            self.critical.insert(chain, CriticalSpeed::Censored);
+            self.decide(chain, Some(CriticalSpeed::Censored));
+        } else {
+            self.decide(chain, None);
         }
+    }
+
+    /// Records a chain's V_c (or that it is undecided), journalling a change.
+    fn decide(&mut self, chain: u32, v: Option<CriticalSpeed>) {
+        let old = match v {
+            Some(v) => self.critical.insert(chain, v),
+            None => self.critical.remove(&chain),
+        };
+        if old != v {
+            self.changed_chains.push(chain);
+        }
+    }
+
+    /// Sets a job's state, keeping the counts and journalling the change.
+    fn set(&mut self, job: JobKey, st: JobState) {
+        self.counts[state_index(&st)] += 1;
+        if let Some(old) = self.jobs.insert(job, st) {
+            self.counts[state_index(&old)] -= 1;
+        }
+        self.changed_jobs.push(job);
+    }
+
+    /// The jobs and chains whose state changed since the last call, for the shell to persist (a job may
+    /// appear more than once; its current [`Scheduler::state`] is what counts).
+    pub fn drain_changes(&mut self) -> (Vec<JobKey>, Vec<u32>) {
+        (
+            std::mem::take(&mut self.changed_jobs),
+            std::mem::take(&mut self.changed_chains),
+        )
     }
 
     /// V_c of a chain once its ladder has decided it.
@@ -424,18 +575,7 @@ impl Scheduler {
 
     /// Jobs by state: (waiting, ready, leased, done, skipped, failed).
     pub fn counts(&self) -> [usize; 6] {
-        let mut c = [0; 6];
-        for s in self.jobs.values() {
-            c[match s {
-                JobState::Waiting => 0,
-                JobState::Ready { .. } => 1,
-                JobState::Leased { .. } => 2,
-                JobState::Done { .. } => 3,
-                JobState::Skipped => 4,
-                JobState::Failed { .. } => 5,
-            }] += 1;
-        }
-        c
+        self.counts
     }
 
     /// Whether nothing is left to run.
@@ -536,7 +676,9 @@ mod tests {
         assert_eq!(l[0].attempt, 1);
         // Before the deadline nothing comes back; a heartbeat extends it.
         assert_eq!(s.expire(999), 0);
-        assert_eq!(s.heartbeat(7, 500, &[l[0].job]), 1500);
+        assert_eq!(s.heartbeat(7, 500, &[l[0].job]), (1500, vec![]));
+        // Another worker's heartbeat does not extend it: the job is not its own.
+        assert_eq!(s.heartbeat(8, 600, &[l[0].job]), (1600, vec![l[0].job]));
         assert_eq!(s.expire(1200), 0);
         assert_eq!(s.expire(1500), 1);
         let l2 = s.lease(8, 1500, 1, &none());
@@ -629,5 +771,92 @@ mod tests {
         s.grow_quota(0, 2); // never lowers
         assert_eq!(s.counts()[1], 2, "records 1 and 2 released");
         assert!(s.chain(0, 2).is_some() && s.chain(0, 3).is_none());
+    }
+
+    #[test]
+    fn restore_resumes_ladders_and_journals_changes() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![2], 4);
+        s.drain_changes();
+        // Chain 0: rungs 0 and 1 safe, rung 2 leased when the coordinator died. Chain 1: accident at 0.
+        for e in [0.2, 0.4] {
+            let l = s.lease(1, 0, 1, &none());
+            s.complete(l[0].job, e);
+        }
+        let l = s.lease(1, 0, 2, &none());
+        assert_eq!(l.len(), 2);
+        let c1 = s.chain(0, 1).unwrap();
+        s.complete(
+            JobKey {
+                chain: c1,
+                speed: 0,
+            },
+            1.2,
+        );
+        let (jobs, chains) = s.drain_changes();
+        assert!(
+            jobs.contains(&JobKey {
+                chain: c1,
+                speed: 3
+            }),
+            "skipped rungs are journalled"
+        );
+        assert_eq!(chains, vec![c1]);
+        // What a store would hold: results, and the attempts of the lost lease.
+        let known = vec![
+            (JobKey { chain: 0, speed: 0 }, JobState::Done { eta_g: 0.2 }),
+            (JobKey { chain: 0, speed: 1 }, JobState::Done { eta_g: 0.4 }),
+            (
+                JobKey { chain: 0, speed: 2 },
+                JobState::Leased {
+                    worker: 1,
+                    attempt: 1,
+                    deadline: 5,
+                },
+            ),
+            (
+                JobKey {
+                    chain: c1,
+                    speed: 0,
+                },
+                JobState::Done { eta_g: 1.2 },
+            ),
+        ];
+        let chains = [s.chain_info(0), s.chain_info(c1)];
+        let mut r = Scheduler::restore(policy(true), vec![0], 4, &chains, known);
+        assert_eq!(r.counts(), [1, 1, 0, 3, 3, 0]);
+        assert_eq!(r.critical_speed(c1), Some(CriticalSpeed::Found(None)));
+        let l = r.lease(2, 100, 5, &none());
+        assert_eq!(l.len(), 1);
+        assert_eq!((l[0].job, l[0].attempt), (JobKey { chain: 0, speed: 2 }, 2));
+        // Extending the ladder to five rungs re-opens a censored chain.
+        let known = vec![
+            (JobKey { chain: 0, speed: 0 }, JobState::Done { eta_g: 0.2 }),
+            (JobKey { chain: 0, speed: 1 }, JobState::Done { eta_g: 0.4 }),
+        ];
+        let mut r = Scheduler::restore(policy(true), vec![0], 3, &chains[..1], known.clone());
+        r.complete(JobKey { chain: 0, speed: 2 }, 0.5);
+        assert_eq!(r.critical_speed(0), Some(CriticalSpeed::Censored));
+        let mut known = known;
+        known.push((JobKey { chain: 0, speed: 2 }, JobState::Done { eta_g: 0.5 }));
+        let r = Scheduler::restore(policy(true), vec![0], 5, &chains[..1], known);
+        assert_eq!(r.critical_speed(0), None);
+        assert_eq!(
+            r.state(JobKey { chain: 0, speed: 3 }),
+            Some(&JobState::Ready { attempts: 0 })
+        );
+    }
+
+    #[test]
+    fn released_jobs_are_ready_at_once() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 2);
+        let l = s.lease(1, 0, 2, &none());
+        assert_eq!(s.release(2, &[l[0].job]), 0, "not worker 2's job");
+        assert_eq!(s.release(1, &[l[0].job, l[1].job]), 2);
+        assert_eq!(s.counts(), [0, 2, 0, 0, 0, 0]);
+        let l2 = s.lease(3, 10, 2, &none());
+        assert_eq!(l2.len(), 2);
+        assert!(l2.iter().all(|x| x.attempt == 2));
+        assert_eq!(s.expire(10_000), 2);
+        assert_eq!(s.counts()[1], 2, "two attempts of three: still ready");
     }
 }

@@ -22,4 +22,7 @@ pub mod vehicle;
 pub mod wind;
 
 pub use config::{Bridge, Campaign, CampaignSources};
+
+/// The solver version every result records: the crate version.
+pub const SOLVER_VERSION: &str = env!("CARGO_PKG_VERSION");
 pub use error::{ConfigError, InputError};

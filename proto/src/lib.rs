@@ -74,6 +74,7 @@ mod tests {
             }),
             record: 17,
             speed_kmh: 80.0,
+            speed_m_s: 80.0 / 3.6,
             wind_record: Some(WindRecordKey {
                 group_angle_mdeg: 112_500,
                 u3s_mm_s: 27_500,

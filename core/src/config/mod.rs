@@ -19,7 +19,7 @@ use crate::error::ConfigError;
 /// The texts a campaign is made of, by file name: the campaign file, the bridge file it names, and any
 /// tables they refer to. Parsing works on these texts so that a worker can build the same campaign from
 /// assets it received over the network; [`CampaignSources::load`] reads them from disk.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CampaignSources {
     pub campaign_name: String,
     pub campaign_text: String,
@@ -133,4 +133,46 @@ impl CampaignSources {
             ],
         }
     }
+}
+
+impl CampaignSources {
+    /// The SHA-256 (64 lowercase hex digits) of the campaign's contents: the campaign text, the bridge
+    /// text and every table by the name the campaign file gives it, in name order. File locations on the
+    /// machine that read them are left out, so the same files give the same hash from any directory.
+    pub fn content_hash(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        let mut put = |s: &str| {
+            h.update((s.len() as u64).to_le_bytes());
+            h.update(s.as_bytes());
+        };
+        put("wvbi-campaign-bundle-v1");
+        put(&self.campaign_text);
+        put(&self.bridge_text);
+        let mut tables: Vec<&(String, String)> = self.tables.iter().collect();
+        tables.sort();
+        for (name, text) in tables {
+            put(name);
+            put(text);
+        }
+        hex(&h.finalize())
+    }
+
+    /// The sources as one JSON document (what the store keeps and workers fetch).
+    pub fn to_bundle(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// Reads a bundle written by [`CampaignSources::to_bundle`].
+    pub fn from_bundle(text: &str) -> Result<Self, ConfigError> {
+        serde_json::from_str(text).map_err(|e| ConfigError::Parse {
+            file: "campaign bundle".into(),
+            message: e.to_string(),
+        })
+    }
+}
+
+/// Lowercase hex of bytes.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }

@@ -1,0 +1,636 @@
+//! The worker's network side: register, fetch the campaign, lease batches of jobs, run them on a
+//! thread pool (never on the async runtime), report results in batches, keep leases alive with
+//! heartbeats, reconnect with capped backoff, and on shutdown hand back the jobs it has not started.
+//!
+//! Rules (the protocol is documented in `proto/wvbi.proto`):
+//! - a rejected token (`UNAUTHENTICATED`) ends the worker at once: it is never retried;
+//! - `UNAVAILABLE` and other transport errors are retried with a backoff doubling from 100 ms to 5 s;
+//! - `NOT_FOUND` (the coordinator restarted and does not know the worker) makes it register again; the
+//!   results it is holding are reported under its new id (a result is accepted whoever computed it, as
+//!   long as the job has none yet).
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::{mpsc, watch};
+use wvbi_core::solver::{AccidentMode, JobResult};
+use wvbi_proto::tonic::metadata::MetadataValue;
+use wvbi_proto::tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use wvbi_proto::tonic::{Code, Request, Status};
+use wvbi_proto::v1 as pb;
+use wvbi_proto::CoordinatorClient;
+
+use crate::exec::{Executor, JobError, WorkJob};
+
+/// How the worker computes results.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// The W-VBI solver.
+    Solver,
+    /// Answers every job at once with a fixed safe result, without running anything. It exists only for
+    /// `wvbi bench farm`, which measures the coordinator; such results must never be mixed with real ones.
+    BenchNoOp,
+}
+
+/// Worker settings.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// `http://host:port` or `https://host:port`.
+    pub coordinator: String,
+    pub token: String,
+    /// PEM of the CA that signed the coordinator's certificate (https only; the system roots are not used).
+    pub ca_pem: Option<Vec<u8>>,
+    pub threads: usize,
+    pub cache_mb: u64,
+    pub name: String,
+    pub mode: Mode,
+    /// Jobs leased per request; 0: twice the thread count.
+    pub lease_batch: usize,
+}
+
+/// Why the worker stopped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Exit {
+    /// The campaign is complete.
+    Complete,
+    /// Shutdown was requested; leases not started were handed back.
+    Stopped,
+}
+
+/// A worker error that ends it.
+#[derive(Debug)]
+pub enum Fatal {
+    /// The coordinator refused the token.
+    Unauthenticated(String),
+    /// Anything else that cannot be retried (bad URL or CA, the campaign cannot be built, ...).
+    Other(String),
+}
+
+impl std::fmt::Display for Fatal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Fatal::Unauthenticated(m) => write!(f, "the coordinator refused the token: {m}"),
+            Fatal::Other(m) => write!(f, "{m}"),
+        }
+    }
+}
+
+impl std::error::Error for Fatal {}
+
+/// What a worker did, for logs and tests.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Stats {
+    pub results: u64,
+    pub failures: u64,
+    pub released: u64,
+    pub rejected: u64,
+}
+
+/// Builds the channel to the coordinator (connected lazily: the first call connects, and a dropped
+/// connection is re-established by later calls).
+pub fn channel(cfg: &Config) -> Result<Channel, Fatal> {
+    let mut ep = Endpoint::from_shared(cfg.coordinator.clone())
+        .map_err(|e| Fatal::Other(format!("--coordinator {}: {e}", cfg.coordinator)))?
+        .connect_timeout(Duration::from_secs(5))
+        .tcp_nodelay(true)
+        .http2_keep_alive_interval(Duration::from_secs(30));
+    if cfg.coordinator.starts_with("https://") {
+        let mut tls = ClientTlsConfig::new();
+        if let Some(ca) = &cfg.ca_pem {
+            tls = tls.ca_certificate(Certificate::from_pem(ca));
+        }
+        ep = ep
+            .tls_config(tls)
+            .map_err(|e| Fatal::Other(format!("TLS settings: {e}")))?;
+    } else if cfg.ca_pem.is_some() {
+        return Err(Fatal::Other(format!(
+            "--ca given but --coordinator {} is not https://",
+            cfg.coordinator
+        )));
+    }
+    Ok(ep.connect_lazy())
+}
+
+struct Client {
+    inner: CoordinatorClient<Channel>,
+    auth: MetadataValue<wvbi_proto::tonic::metadata::Ascii>,
+}
+
+impl Client {
+    fn req<T>(&self, msg: T) -> Request<T> {
+        let mut r = Request::new(msg);
+        r.metadata_mut()
+            .insert(wvbi_proto::AUTHORIZATION_METADATA_KEY, self.auth.clone());
+        r.set_timeout(Duration::from_secs(60));
+        r
+    }
+}
+
+/// The backoff after `failures` consecutive transport failures: 100 ms doubling, capped at 5 s.
+pub fn backoff(failures: u32) -> Duration {
+    Duration::from_millis((100u64 << failures.min(6)).min(5000))
+}
+
+enum CallError {
+    Fatal(Fatal),
+    Unknown,
+    Retry(Status),
+}
+
+fn classify(s: Status) -> CallError {
+    match s.code() {
+        Code::Unauthenticated | Code::PermissionDenied => {
+            CallError::Fatal(Fatal::Unauthenticated(s.message().to_string()))
+        }
+        Code::NotFound => CallError::Unknown,
+        Code::FailedPrecondition | Code::InvalidArgument => CallError::Fatal(Fatal::Other(
+            format!("the coordinator refused: {}", s.message()),
+        )),
+        _ => CallError::Retry(s),
+    }
+}
+
+/// The thread pool's queue: jobs not yet started, so that they can be handed back.
+struct Queue {
+    jobs: Mutex<(VecDeque<pb::Job>, bool)>,
+    ready: Condvar,
+}
+
+type Done = (pb::Job, Result<JobResult, JobError>, u64);
+
+fn start_pool(
+    exec: Arc<Executor>,
+    threads: usize,
+    queue: Arc<Queue>,
+    done: mpsc::UnboundedSender<Done>,
+) -> Vec<std::thread::JoinHandle<()>> {
+    (0..threads)
+        .map(|i| {
+            let (exec, queue, done) = (exec.clone(), queue.clone(), done.clone());
+            std::thread::Builder::new()
+                .name(format!("wvbi-solver-{i}"))
+                .spawn(move || loop {
+                    let job = {
+                        let mut q = queue.jobs.lock().unwrap_or_else(|e| e.into_inner());
+                        loop {
+                            if let Some(j) = q.0.pop_front() {
+                                break Some(j);
+                            }
+                            if q.1 {
+                                break None;
+                            }
+                            q = queue.ready.wait(q).unwrap_or_else(|e| e.into_inner());
+                        }
+                    };
+                    let Some(job) = job else { return };
+                    let t0 = Instant::now();
+                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        to_work_job(&job).and_then(|w| exec.run(&w))
+                    }))
+                    .unwrap_or_else(|p| {
+                        let msg = p
+                            .downcast_ref::<&str>()
+                            .map(|s| s.to_string())
+                            .or_else(|| p.downcast_ref::<String>().cloned())
+                            .unwrap_or_else(|| "panic".into());
+                        Err(JobError {
+                            message: format!("the solver panicked: {msg}"),
+                            retryable: false,
+                        })
+                    });
+                    let ms = t0.elapsed().as_millis() as u64;
+                    if done.send((job, r, ms)).is_err() {
+                        return;
+                    }
+                })
+                .unwrap_or_else(|e| panic!("cannot start a solver thread: {e}"))
+        })
+        .collect()
+}
+
+/// Converts a leased job for the executor.
+pub fn to_work_job(j: &pb::Job) -> Result<WorkJob, JobError> {
+    let bad = |m: &str| JobError {
+        message: format!("job {}: {m}", j.job_id),
+        retryable: false,
+    };
+    let sc = j.scenario.as_ref().ok_or_else(|| bad("no scenario"))?;
+    Ok(WorkJob {
+        scenario: wvbi_core::job::Scenario {
+            beta_deg: sc.beta_deg,
+            lane: sc.lane,
+            u3s: sc.u3s,
+            vehicle: sc.vehicle.clone(),
+        },
+        record: j.record,
+        speed_m_s: j.speed_m_s,
+        wind_seed: j.wind_seed,
+        road_seed: j.road_seed,
+    })
+}
+
+fn pb_max(m: Option<wvbi_core::solver::Maximum>) -> Option<pb::Maximum> {
+    m.map(|m| pb::Maximum {
+        value: m.value,
+        time_s: m.time_s,
+        x_m: m.x_m,
+    })
+}
+
+/// A solver result as the protocol carries it.
+pub fn to_pb_result(job: &pb::Job, r: &JobResult, wall_ms: u64) -> pb::JobResult {
+    pb::JobResult {
+        job_id: job.job_id,
+        attempt: job.attempt,
+        eta_o: pb_max(r.eta_o),
+        eta_s: pb_max(r.eta_s),
+        eta_y: pb_max(r.eta_y),
+        eta_g: pb_max(r.eta_g),
+        governing_mode: match r.governing {
+            Some(AccidentMode::Overturning) | None => 0,
+            Some(AccidentMode::SideSlip) => 1,
+            Some(AccidentMode::Yawing) => 2,
+        },
+        wall_time_ms: wall_ms,
+        solver_version: wvbi_core::SOLVER_VERSION.into(),
+        steps: r.steps as u64,
+    }
+}
+
+fn noop_result(job: &pb::Job) -> pb::JobResult {
+    let m = Some(pb::Maximum {
+        value: 0.5,
+        time_s: 0.0,
+        x_m: 0.0,
+    });
+    pb::JobResult {
+        job_id: job.job_id,
+        attempt: job.attempt,
+        eta_o: m,
+        eta_s: m,
+        eta_y: m,
+        eta_g: m,
+        governing_mode: 0,
+        wall_time_ms: 0,
+        solver_version: format!("{}+bench-noop", wvbi_core::SOLVER_VERSION),
+        steps: 0,
+    }
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+/// CPU features the FFT kernels may use on this machine.
+pub fn cpu_features() -> Vec<String> {
+    let mut v = Vec::new();
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx") {
+            v.push("avx".to_string());
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            v.push("avx2".to_string());
+        }
+        if std::arch::is_x86_feature_detected!("fma") {
+            v.push("fma".to_string());
+        }
+        if std::arch::is_x86_feature_detected!("sse4.1") {
+            v.push("sse4.1".to_string());
+        }
+    }
+    #[cfg(target_arch = "aarch64")]
+    v.push("neon".to_string());
+    v
+}
+
+/// Runs a worker until the campaign is complete, `stop` turns true, or a fatal error.
+pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, Stats), Fatal> {
+    let auth: MetadataValue<_> = format!("{}{}", wvbi_proto::BEARER_PREFIX, cfg.token)
+        .parse()
+        .map_err(|_| Fatal::Other("the token must be printable ASCII".into()))?;
+    let client = Client {
+        inner: CoordinatorClient::new(channel(&cfg)?),
+        auth,
+    };
+    let threads = cfg.threads.max(1);
+    let batch = if cfg.lease_batch == 0 {
+        threads * 2
+    } else {
+        cfg.lease_batch
+    };
+    let mut stats = Stats::default();
+    let mut failures = 0u32;
+    let mut exec: Option<(String, Arc<Executor>)> = None;
+    let queue = Arc::new(Queue {
+        jobs: Mutex::new((VecDeque::new(), false)),
+        ready: Condvar::new(),
+    });
+    let (done_tx, mut done_rx) = mpsc::unbounded_channel::<Done>();
+    let mut pool: Vec<std::thread::JoinHandle<()>> = Vec::new();
+    // Jobs leased and not yet reported: job id → attempt.
+    let mut in_flight: HashMap<u64, u32> = HashMap::new();
+    let mut pending_results: Vec<pb::JobResult> = Vec::new();
+    let mut pending_failures: Vec<pb::JobFailure> = Vec::new();
+    let mut cancelled: std::collections::HashSet<u64> = Default::default();
+
+    'register: loop {
+        if *stop.borrow() && in_flight.is_empty() {
+            return Ok((Exit::Stopped, stats));
+        }
+        // Register.
+        let reg = client
+            .inner
+            .clone()
+            .register(client.req(pb::RegisterRequest {
+                worker_name: cfg.name.clone(),
+                hostname: hostname(),
+                threads: threads as u32,
+                cache_mb: cfg.cache_mb,
+                solver_version: wvbi_core::SOLVER_VERSION.into(),
+                cpu_features: cpu_features(),
+            }))
+            .await;
+        let reg = match reg {
+            Ok(r) => {
+                failures = 0;
+                r.into_inner()
+            }
+            Err(s) => match classify(s) {
+                CallError::Fatal(f) => return Err(f),
+                CallError::Unknown | CallError::Retry(_) => {
+                    failures += 1;
+                    tracing::warn!(
+                        "coordinator unavailable; retrying in {:?}",
+                        backoff(failures)
+                    );
+                    tokio::select! {
+                        _ = tokio::time::sleep(backoff(failures)) => {}
+                        _ = stop.changed() => {}
+                    }
+                    continue 'register;
+                }
+            },
+        };
+        let worker_id = reg.worker_id;
+        tracing::info!(worker_id, campaign = %reg.campaign_id, "registered");
+        if cfg.mode == Mode::Solver && exec.as_ref().map(|e| &e.0) != Some(&reg.campaign_hash) {
+            let asset = client
+                .inner
+                .clone()
+                .fetch_asset(client.req(pb::FetchAssetRequest {
+                    content_hash: reg.campaign_hash.clone(),
+                }))
+                .await;
+            let asset = match asset {
+                Ok(a) => a.into_inner(),
+                Err(s) => match classify(s) {
+                    CallError::Fatal(f) => return Err(f),
+                    _ => {
+                        failures += 1;
+                        tokio::time::sleep(backoff(failures)).await;
+                        continue 'register;
+                    }
+                },
+            };
+            let text = String::from_utf8(asset.data)
+                .map_err(|_| Fatal::Other("campaign asset is not UTF-8".into()))?;
+            let sources = wvbi_core::CampaignSources::from_bundle(&text)
+                .map_err(|e| Fatal::Other(e.to_string()))?;
+            if sources.content_hash() != reg.campaign_hash {
+                return Err(Fatal::Other(
+                    "the campaign asset does not match its hash".into(),
+                ));
+            }
+            let cache = (cfg.cache_mb as usize) << 20;
+            let e = tokio::task::spawn_blocking(move || Executor::new(&sources, cache))
+                .await
+                .map_err(|e| Fatal::Other(e.to_string()))?
+                .map_err(Fatal::Other)?;
+            let e = Arc::new(e);
+            // A new campaign: a new pool.
+            {
+                let mut q = queue.jobs.lock().unwrap_or_else(|e| e.into_inner());
+                q.1 = true;
+            }
+            queue.ready.notify_all();
+            for h in pool.drain(..) {
+                let _ = h.join();
+            }
+            queue.jobs.lock().unwrap_or_else(|e| e.into_inner()).1 = false;
+            pool = start_pool(e.clone(), threads, queue.clone(), done_tx.clone());
+            exec = Some((reg.campaign_hash.clone(), e));
+        }
+        let heartbeat_every = Duration::from_secs(reg.heartbeat_seconds.max(1) as u64);
+        let mut last_heartbeat = Instant::now();
+        let mut next_lease = Instant::now();
+        let mut complete = false;
+
+        loop {
+            let stopping = *stop.borrow();
+            // Hand back what has not started.
+            if stopping {
+                let unstarted: Vec<pb::Job> = {
+                    let mut q = queue.jobs.lock().unwrap_or_else(|e| e.into_inner());
+                    q.0.drain(..).collect()
+                };
+                if !unstarted.is_empty() {
+                    let ids: Vec<u64> = unstarted.iter().map(|j| j.job_id).collect();
+                    for id in &ids {
+                        in_flight.remove(id);
+                    }
+                    match client
+                        .inner
+                        .clone()
+                        .release_jobs(client.req(pb::ReleaseRequest {
+                            worker_id,
+                            job_ids: ids.clone(),
+                        }))
+                        .await
+                    {
+                        Ok(r) => stats.released += r.into_inner().released as u64,
+                        Err(s) => tracing::warn!("release failed ({s}); the leases will expire"),
+                    }
+                }
+            }
+            // Lease more while there is room.
+            if !stopping && !complete && in_flight.len() < batch && Instant::now() >= next_lease {
+                let held = exec
+                    .as_ref()
+                    .map(|(_, e)| e.held_wind_records())
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|(g, u, r)| pb::WindRecordKey {
+                        group_angle_mdeg: g,
+                        u3s_mm_s: u,
+                        record: r,
+                    })
+                    .collect();
+                let want = batch - in_flight.len();
+                match client
+                    .inner
+                    .clone()
+                    .lease_jobs(client.req(pb::LeaseRequest {
+                        worker_id,
+                        max_jobs: want as u32,
+                        held_wind_records: held,
+                    }))
+                    .await
+                {
+                    Ok(r) => {
+                        failures = 0;
+                        let r = r.into_inner();
+                        if r.jobs.is_empty() {
+                            complete = r.campaign_complete;
+                            next_lease = Instant::now()
+                                + Duration::from_millis(r.retry_after_ms.clamp(20, 5000) as u64);
+                        }
+                        for j in r.jobs {
+                            in_flight.insert(j.job_id, j.attempt);
+                            match cfg.mode {
+                                Mode::BenchNoOp => pending_results.push(noop_result(&j)),
+                                Mode::Solver => {
+                                    let mut q =
+                                        queue.jobs.lock().unwrap_or_else(|e| e.into_inner());
+                                    q.0.push_back(j);
+                                    drop(q);
+                                    queue.ready.notify_one();
+                                }
+                            }
+                        }
+                    }
+                    Err(s) => match classify(s) {
+                        CallError::Fatal(f) => return Err(f),
+                        CallError::Unknown => continue 'register,
+                        CallError::Retry(s) => {
+                            failures += 1;
+                            tracing::warn!("lease failed ({}); retrying", s.message());
+                            next_lease = Instant::now() + backoff(failures);
+                        }
+                    },
+                }
+            }
+            if complete && in_flight.is_empty() && pending_results.is_empty() {
+                return Ok((Exit::Complete, stats));
+            }
+            if stopping && in_flight.is_empty() && pending_results.is_empty() {
+                return Ok((Exit::Stopped, stats));
+            }
+            // Collect finished jobs: wait a little for the first, then take what is there.
+            let wait = if pending_results.is_empty() && pending_failures.is_empty() {
+                if in_flight.len() < batch && !complete && !stopping {
+                    next_lease
+                        .saturating_duration_since(Instant::now())
+                        .min(Duration::from_millis(200))
+                } else {
+                    Duration::from_millis(200)
+                }
+            } else {
+                Duration::ZERO
+            };
+            if !wait.is_zero() {
+                tokio::select! {
+                    d = done_rx.recv() => if let Some(d) = d { absorb(d, &mut pending_results, &mut pending_failures, &mut cancelled, &mut in_flight) },
+                    _ = tokio::time::sleep(wait) => {}
+                    _ = stop.changed() => {}
+                }
+            }
+            while let Ok(d) = done_rx.try_recv() {
+                absorb(
+                    d,
+                    &mut pending_results,
+                    &mut pending_failures,
+                    &mut cancelled,
+                    &mut in_flight,
+                );
+            }
+            // Report.
+            if !pending_results.is_empty() || !pending_failures.is_empty() {
+                let req = pb::ReportRequest {
+                    worker_id,
+                    results: pending_results.clone(),
+                    failures: pending_failures.clone(),
+                };
+                match client.inner.clone().report_results(client.req(req)).await {
+                    Ok(r) => {
+                        failures = 0;
+                        let r = r.into_inner();
+                        stats.rejected += r.rejected_job_ids.len() as u64;
+                        stats.results += pending_results.len() as u64;
+                        stats.failures += pending_failures.len() as u64;
+                        for x in &pending_results {
+                            in_flight.remove(&x.job_id);
+                        }
+                        for x in &pending_failures {
+                            in_flight.remove(&x.job_id);
+                        }
+                        pending_results.clear();
+                        pending_failures.clear();
+                    }
+                    Err(s) => match classify(s) {
+                        CallError::Fatal(f) => return Err(f),
+                        CallError::Unknown => continue 'register,
+                        CallError::Retry(s) => {
+                            failures += 1;
+                            tracing::warn!("report failed ({}); retrying", s.message());
+                            tokio::time::sleep(backoff(failures)).await;
+                        }
+                    },
+                }
+            }
+            // Heartbeat.
+            if !in_flight.is_empty() && last_heartbeat.elapsed() >= heartbeat_every {
+                last_heartbeat = Instant::now();
+                let ids: Vec<u64> = in_flight.keys().copied().collect();
+                match client
+                    .inner
+                    .clone()
+                    .heartbeat(client.req(pb::HeartbeatRequest {
+                        worker_id,
+                        job_ids: ids,
+                    }))
+                    .await
+                {
+                    Ok(r) => {
+                        for id in r.into_inner().cancelled_job_ids {
+                            // A cancelled job still running finishes, but is not reported.
+                            in_flight.remove(&id);
+                            cancelled.insert(id);
+                            let mut q = queue.jobs.lock().unwrap_or_else(|e| e.into_inner());
+                            q.0.retain(|j| j.job_id != id);
+                        }
+                    }
+                    Err(s) => match classify(s) {
+                        CallError::Fatal(f) => return Err(f),
+                        CallError::Unknown => continue 'register,
+                        CallError::Retry(_) => {}
+                    },
+                }
+            }
+        }
+    }
+}
+
+fn absorb(
+    (job, r, ms): Done,
+    results: &mut Vec<pb::JobResult>,
+    failures: &mut Vec<pb::JobFailure>,
+    cancelled: &mut std::collections::HashSet<u64>,
+    in_flight: &mut HashMap<u64, u32>,
+) {
+    if cancelled.remove(&job.job_id) || !in_flight.contains_key(&job.job_id) {
+        return;
+    }
+    match r {
+        Ok(r) => results.push(to_pb_result(&job, &r, ms)),
+        Err(e) => failures.push(pb::JobFailure {
+            job_id: job.job_id,
+            attempt: job.attempt,
+            error: e.message,
+            retryable: e.retryable,
+        }),
+    }
+}

@@ -1,0 +1,251 @@
+//! Running jobs: a campaign built from its sources, its modal model computed once, and the expensive
+//! per-record inputs kept in bounded caches (DESIGN.md §3 "Caching"):
+//!
+//! - wind models (coherence factors) per (wind group angle, gust): shared by every record;
+//! - record inputs (the wind record in deck axes and its modal deck loads) per (case angle β, gust,
+//!   record): shared by every speed and vehicle of the case;
+//! - road records per (track separation, record): shared by every scenario.
+//!
+//! Concurrent jobs that need the same missing entry build it once: the others wait for it. Every input
+//! is a pure function of the campaign and the job's keys, so a job gives the same numbers on any worker
+//! and after any retry. The wind record of every job is generated with the samples the slowest speed of
+//! the ladder needs ([`record_samples`]), never per job, so that a job's result does not depend on
+//! which job built the record it uses.
+
+use std::collections::HashMap;
+use std::hash::Hash;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use wvbi_core::config::{Campaign, CampaignSources};
+use wvbi_core::job::{self, RecordInputs};
+use wvbi_core::modal::ModalModel;
+use wvbi_core::road::RoadProfile;
+use wvbi_core::seeds::{milli, road_record_seed, wind_record_seed};
+use wvbi_core::solver::JobResult;
+use wvbi_core::wind::{WindGroup, WindModel};
+
+use crate::cache::{ByteSize, LruCache};
+
+impl ByteSize for RecordInputs {
+    fn byte_size(&self) -> usize {
+        self.wind.bytes()
+            + self.deck.series.len() * 4
+            + (self.deck.c_ae.len() + self.deck.k_ae.len()) * 8
+    }
+}
+
+impl ByteSize for RoadProfile {
+    fn byte_size(&self) -> usize {
+        (self.windward.len() + self.leeward.len()) * 8
+    }
+}
+
+impl ByteSize for WindModel {
+    fn byte_size(&self) -> usize {
+        // The coherence factors dominate; a model is small next to a record, so count it coarsely.
+        self.points.len() * self.points.len() * 8 * 8 + 1
+    }
+}
+
+/// A job as the worker runs it: the matrix cell, the record and the speed, with the seeds the
+/// coordinator derived (checked against the worker's own derivation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorkJob {
+    pub scenario: job::Scenario,
+    pub record: u64,
+    /// Driving speed, m/s.
+    pub speed_m_s: f64,
+    pub wind_seed: u64,
+    pub road_seed: u64,
+}
+
+/// Why a job did not run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobError {
+    pub message: String,
+    /// Whether another attempt could succeed.
+    pub retryable: bool,
+}
+
+/// The wind-record samples every job of a campaign uses: enough for the slowest speed of the ladder.
+pub fn record_samples(c: &Campaign) -> usize {
+    let slowest = c
+        .spec
+        .matrix
+        .as_ref()
+        .and_then(|m| m.speeds.values_m_s().into_iter().reduce(f64::min))
+        .unwrap_or(1.0);
+    job::samples_for(c, slowest)
+}
+
+/// A key of the record-input cache: (β millidegrees, U_3s mm/s, record).
+pub type InputKey = (i64, i64, u64);
+
+/// A value being built, shared by every thread waiting for it.
+type Building<V> = Arc<OnceLock<Result<Arc<V>, String>>>;
+
+/// Builds every value once even when many threads want it at the same time.
+struct OnceCache<K, V> {
+    lru: Mutex<LruCache<K, V>>,
+    building: Mutex<HashMap<K, Building<V>>>,
+}
+
+impl<K: Hash + Eq + Clone, V: ByteSize> OnceCache<K, V> {
+    fn new(bytes: usize) -> Self {
+        OnceCache {
+            lru: Mutex::new(LruCache::new(bytes)),
+            building: Mutex::new(HashMap::new()),
+        }
+    }
+
+    fn get(&self, key: &K, build: impl FnOnce() -> Result<V, String>) -> Result<Arc<V>, String> {
+        if let Some(v) = lock(&self.lru).get(key) {
+            return Ok(v);
+        }
+        let cell = lock(&self.building)
+            .entry(key.clone())
+            .or_insert_with(|| Arc::new(OnceLock::new()))
+            .clone();
+        let v = cell
+            .get_or_init(|| {
+                if let Some(v) = lock(&self.lru).get(key) {
+                    return Ok(v);
+                }
+                let v = build()?;
+                Ok(lock(&self.lru).insert(key.clone(), v))
+            })
+            .clone();
+        lock(&self.building).remove(key);
+        v
+    }
+
+    fn keys(&self) -> Vec<K> {
+        lock(&self.lru).keys().cloned().collect()
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Everything a worker needs to run the jobs of one campaign.
+pub struct Executor {
+    pub campaign: Campaign,
+    pub modal: ModalModel,
+    pub samples: usize,
+    models: OnceCache<(i64, i64), WindModel>,
+    inputs: OnceCache<InputKey, RecordInputs>,
+    roads: OnceCache<(i64, u64), RoadProfile>,
+}
+
+impl Executor {
+    /// Builds the campaign and its modal model; `cache_bytes` bounds the record caches.
+    pub fn new(sources: &CampaignSources, cache_bytes: usize) -> Result<Self, String> {
+        let campaign = sources.build().map_err(|e| e.to_string())?;
+        let modal = job::campaign_modal_model(&campaign)?;
+        let samples = record_samples(&campaign);
+        Ok(Executor {
+            samples,
+            models: OnceCache::new(usize::MAX / 4),
+            inputs: OnceCache::new(cache_bytes * 7 / 8),
+            roads: OnceCache::new(cache_bytes / 8),
+            campaign,
+            modal,
+        })
+    }
+
+    /// The wind records (group angle millidegrees, U_3s mm/s, record) the worker holds inputs of.
+    pub fn held_wind_records(&self) -> Vec<(i64, i64, u64)> {
+        let w = &self.campaign.spec.wind;
+        let mut v: Vec<(i64, i64, u64)> = self
+            .inputs
+            .keys()
+            .into_iter()
+            .map(|(beta, u, r)| {
+                (
+                    milli(WindGroup::of(beta as f64 / 1000.0, w).angle_deg),
+                    u,
+                    r,
+                )
+            })
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    fn record_inputs(&self, sc: &job::Scenario, record: u64) -> Result<Arc<RecordInputs>, String> {
+        let c = &self.campaign;
+        let g = WindGroup::of(sc.beta_deg, &c.spec.wind);
+        let key = (milli(sc.beta_deg), milli(sc.u3s), record);
+        self.inputs.get(&key, || {
+            let model = self.models.get(&(milli(g.angle_deg), milli(sc.u3s)), || {
+                job::wind_model(c, sc.beta_deg, sc.u3s).map_err(|e| e.to_string())
+            })?;
+            Ok(job::record_inputs(
+                c,
+                &model,
+                &self.modal,
+                sc.beta_deg,
+                sc.u3s,
+                record,
+                self.samples,
+            ))
+        })
+    }
+
+    fn road(&self, track: f64, record: u64) -> Result<Arc<RoadProfile>, String> {
+        let c = &self.campaign;
+        self.roads.get(&(milli(track), record), || {
+            Ok(job::road_record(c, c.spec.numerics.kernels, track, record))
+        })
+    }
+
+    /// Runs one job.
+    pub fn run(&self, j: &WorkJob) -> Result<JobResult, JobError> {
+        self.run_with_history(j, &[], None)
+    }
+
+    /// Runs one job, with its time histories when `history` is given (`wvbi simulate --db --job`);
+    /// `probes` are deck x positions for the history.
+    pub fn run_with_history(
+        &self,
+        j: &WorkJob,
+        probes: &[f64],
+        history: Option<&mut wvbi_core::solver::History>,
+    ) -> Result<JobResult, JobError> {
+        let bad = |message: String| JobError {
+            message,
+            retryable: false,
+        };
+        let c = &self.campaign;
+        let sc = &j.scenario;
+        let veh = c.vehicle(&sc.vehicle).map_err(|e| bad(e.to_string()))?;
+        c.bridge.lane(sc.lane).map_err(|e| bad(e.to_string()))?;
+        let g = WindGroup::of(sc.beta_deg, &c.spec.wind);
+        let ws = wind_record_seed(c.spec.seed, g.angle_deg, sc.u3s, j.record);
+        let rs = road_record_seed(c.spec.seed, j.record, veh.model.track_distance);
+        if ws != j.wind_seed || rs != j.road_seed {
+            return Err(bad(format!(
+                "seed mismatch (wind {ws} vs {}, road {rs} vs {}): the worker's campaign differs from the \
+                 coordinator's",
+                j.wind_seed, j.road_seed
+            )));
+        }
+        if !(j.speed_m_s > 0.0 && j.speed_m_s < 150.0) {
+            return Err(bad(format!(
+                "speed {} m/s: allowed 0 to 150 m/s",
+                j.speed_m_s
+            )));
+        }
+        let inputs = self.record_inputs(sc, j.record).map_err(bad)?;
+        let road = self.road(veh.model.track_distance, j.record).map_err(bad)?;
+        let job = job::Job {
+            scenario: sc.clone(),
+            record: j.record,
+            speed: j.speed_m_s,
+        };
+        job::simulate(c, &self.modal, &job, &inputs, &road, probes, history)
+            .map_err(|e| bad(e.to_string()))
+    }
+}

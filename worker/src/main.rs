@@ -1,0 +1,146 @@
+//! `wvbi-worker`: a stateless worker of a wvbi campaign.
+//!
+//! ```text
+//! wvbi-worker --coordinator URL (--token T | --token-file F) [--ca PEM] [--threads N] [--cache-mb M]
+//! ```
+//!
+//! Exit status: 0 when the campaign is complete or after SIGTERM/SIGINT (jobs not started are handed
+//! back, running ones finish and are reported); 3 when the coordinator refuses the token; 1 on any other
+//! error that retrying cannot fix. A coordinator that is down is retried with capped backoff.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use wvbi_worker::{Config, Exit, Fatal, Mode};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "wvbi-worker",
+    version,
+    about = "A stateless worker of a wvbi campaign"
+)]
+struct Args {
+    /// The coordinator, `http://host:port` or `https://host:port`.
+    #[arg(long)]
+    coordinator: String,
+    /// The campaign's token.
+    #[arg(long, conflicts_with = "token_file")]
+    token: Option<String>,
+    /// A file whose first line is the campaign's token.
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// PEM file of the CA that signed the coordinator's certificate (https only).
+    #[arg(long)]
+    ca: Option<PathBuf>,
+    /// Solver threads (jobs run at once); default: the machine's cores.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Bound of the wind-record and road caches, MiB.
+    #[arg(long, default_value_t = 2048)]
+    cache_mb: u64,
+    /// Name shown in `wvbi status`; default: host name and process id.
+    #[arg(long)]
+    name: Option<String>,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "wvbi_worker=info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let a = Args::parse();
+    let token = match wvbi_worker::read_token(a.token.as_deref(), a.token_file.as_deref()) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let ca_pem = match &a.ca {
+        Some(p) => match std::fs::read(p) {
+            Ok(b) => Some(b),
+            Err(e) => {
+                eprintln!("error: --ca {}: {e}", p.display());
+                return ExitCode::from(2);
+            }
+        },
+        None => None,
+    };
+    let threads = a.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "worker".into());
+    let cfg = Config {
+        coordinator: a.coordinator,
+        token,
+        ca_pem,
+        threads,
+        cache_mb: a.cache_mb,
+        name: a
+            .name
+            .unwrap_or_else(|| format!("{host}-{}", std::process::id())),
+        mode: Mode::Solver,
+        lease_batch: 0,
+    };
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    rt.block_on(async move {
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
+            let mut term =
+                match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                    Ok(s) => s,
+                    Err(_) => return,
+                };
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            tracing::info!("stopping: handing back jobs not started, finishing the others");
+            let _ = stop_tx.send(true);
+            // Keep the sender alive until the worker is done.
+            std::future::pending::<()>().await;
+        });
+        match wvbi_worker::run(cfg, stop_rx).await {
+            Ok((exit, stats)) => {
+                eprintln!(
+                    "{}: {} results, {} failures, {} handed back, {} rejected",
+                    match exit {
+                        Exit::Complete => "campaign complete",
+                        Exit::Stopped => "stopped",
+                    },
+                    stats.results,
+                    stats.failures,
+                    stats.released,
+                    stats.rejected
+                );
+                ExitCode::SUCCESS
+            }
+            Err(Fatal::Unauthenticated(m)) => {
+                eprintln!("error: the coordinator refused the token: {m}");
+                ExitCode::from(3)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        }
+    })
+}
