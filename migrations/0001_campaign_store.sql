@@ -66,7 +66,6 @@ CREATE TABLE jobs (
     updated_ms         INTEGER NOT NULL DEFAULT 0,
     UNIQUE (chain_id, speed_id)
 );
-CREATE INDEX jobs_by_state ON jobs (state);
 
 -- Results: exactly one per finished job. η maxima with the time (s from the start of the simulation)
 -- and the vehicle position (m from the start of the deck) where they happened; `governing` is the mode

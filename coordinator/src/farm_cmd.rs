@@ -934,7 +934,7 @@ pub fn bench_farm(jobs: u64, workers: usize, batch: usize, json: bool) -> Result
     );
     src.campaign_text = toml::to_string(&v)?;
     let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(1)
         .enable_all()
         .build()?;
     let exe = std::env::current_exe()?;
@@ -943,8 +943,8 @@ pub fn bench_farm(jobs: u64, workers: usize, batch: usize, json: bool) -> Result
         let rss = |what: &str| {
             if std::env::var_os("WVBI_BENCH_RSS").is_some() {
                 let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-                let l = s.lines().find(|l| l.starts_with("VmRSS")).unwrap_or("").to_string();
-                eprintln!("{what}: {l} peak {:.1}", peak_rss_mb());
+                let l: Vec<&str> = s.lines().filter(|l| l.starts_with("VmRSS") || l.starts_with("RssAnon") || l.starts_with("RssFile")).collect();
+                eprintln!("{what}: {l:?} peak {:.1}", peak_rss_mb());
             }
         };
         rss("start");

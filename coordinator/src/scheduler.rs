@@ -24,6 +24,20 @@ use std::collections::{BTreeSet, HashMap, HashSet};
 /// Order key of a ready job: (record, scenario, speed, chain).
 type ReadyKey = (u64, u32, u16, u32);
 
+/// Limits of the packed ready index: records < 2^32, scenarios < 2^20, speeds < 2^12 per ladder.
+pub const MAX_SCENARIOS: usize = 1 << 20;
+pub const MAX_SPEEDS: usize = 1 << 12;
+pub const MAX_RECORDS: u64 = 1 << 32;
+
+/// A ready job packed in 64 bits, ordered like (record, scenario, speed): 8 bytes per ready job.
+fn pack(record: u64, scenario: u32, speed: u16) -> u64 {
+    (record << 32) | ((scenario as u64) << 12) | speed as u64
+}
+
+fn unpack(k: u64) -> (u64, u32, u16) {
+    (k >> 32, ((k >> 12) & 0xF_FFFF) as u32, (k & 0xFFF) as u16)
+}
+
 /// Milliseconds since the Unix epoch (the scheduler never reads a clock).
 pub type Millis = i64;
 
@@ -103,11 +117,10 @@ pub struct Scheduler {
     /// Wind record id of each scenario's records: chains of scenarios with the same id share records.
     wind_group: Vec<u32>,
     quota: Vec<u64>,
-    jobs: HashMap<JobKey, JobState>,
+    /// Job states, dense: `jobs[chain * speeds + speed]`.
+    jobs: Vec<JobState>,
     /// Ready jobs by (record, scenario, speed, chain).
-    ready: BTreeSet<ReadyKey>,
-    /// The same ready jobs by wind record (group, record), for affinity.
-    ready_by_record: HashMap<(u32, u64), BTreeSet<ReadyKey>>,
+    ready: BTreeSet<u64>,
     /// Lease deadlines, so that expiry costs O(expired) instead of a scan of every job.
     deadlines: BTreeSet<(Millis, JobKey)>,
     critical: HashMap<u32, CriticalSpeed>,
@@ -135,16 +148,22 @@ fn state_index(s: &JobState) -> usize {
 impl Scheduler {
     /// A campaign with `wind_group[s]` the wind-record group of scenario s, `quota[s]` its records and
     /// `speeds` rungs per ladder.
+    ///
+    /// Panics beyond [`MAX_SCENARIOS`] scenarios or [`MAX_SPEEDS`] speeds (the store refuses such
+    /// campaigns first).
     pub fn new(policy: Policy, wind_group: Vec<u32>, quota: Vec<u64>, speeds: u16) -> Self {
+        assert!(
+            wind_group.len() < MAX_SCENARIOS && (speeds as usize) < MAX_SPEEDS,
+            "the scheduler takes fewer than {MAX_SCENARIOS} scenarios and {MAX_SPEEDS} speeds"
+        );
         let mut s = Scheduler {
             policy,
             speeds,
             chains: Vec::new(),
             wind_group,
             quota: vec![0; quota.len()],
-            jobs: HashMap::new(),
+            jobs: Vec::new(),
             ready: BTreeSet::new(),
-            ready_by_record: HashMap::new(),
             deadlines: BTreeSet::new(),
             critical: HashMap::new(),
             chain_of: HashMap::new(),
@@ -174,6 +193,7 @@ impl Scheduler {
     ) -> Self {
         let n_sc = wind_group.len();
         let mut s = Scheduler::new(policy, wind_group, vec![0; n_sc], speeds);
+        s.jobs.reserve_exact(chains.len() * speeds as usize);
         for (i, &(sc, r)) in chains.iter().enumerate() {
             s.chains.push((sc, r));
             s.chain_of.insert((sc, r), i as u32);
@@ -206,7 +226,7 @@ impl Scheduler {
             for sp in 0..speeds {
                 let k = JobKey { chain, speed: sp };
                 // Without early stopping every open rung is ready; with it, the walk below releases one.
-                let attempts = match s.jobs.get(&k) {
+                let attempts = match s.job(k) {
                     Some(JobState::Ready { attempts }) => Some(*attempts),
                     Some(JobState::Waiting) => Some(0),
                     _ => None,
@@ -231,6 +251,7 @@ impl Scheduler {
     /// Raises scenario `sc`'s record quota to `records` (never lowers it); new chains are released.
     pub fn grow_quota(&mut self, sc: u32, records: u64) {
         let old = self.quota[sc as usize];
+        let records = records.min(MAX_RECORDS);
         for r in old..records {
             let chain = self.chains.len() as u32;
             self.chains.push((sc, r));
@@ -252,25 +273,16 @@ impl Scheduler {
     }
 
     fn push_ready(&mut self, k: ReadyKey) {
-        self.ready.insert(k);
-        let g = self.wind_group[k.1 as usize];
-        self.ready_by_record.entry((g, k.0)).or_default().insert(k);
+        self.ready.insert(pack(k.0, k.1, k.2));
     }
 
     fn pop_ready(&mut self, k: &ReadyKey) {
-        self.ready.remove(k);
-        let g = self.wind_group[k.1 as usize];
-        if let Some(set) = self.ready_by_record.get_mut(&(g, k.0)) {
-            set.remove(k);
-            if set.is_empty() {
-                self.ready_by_record.remove(&(g, k.0));
-            }
-        }
+        self.ready.remove(&pack(k.0, k.1, k.2));
     }
 
     /// Removes a job's lease deadline, if it has one.
     fn drop_deadline(&mut self, job: JobKey) {
-        if let Some(JobState::Leased { deadline, .. }) = self.jobs.get(&job) {
+        if let Some(JobState::Leased { deadline, .. }) = self.job(job) {
             self.deadlines.remove(&(*deadline, job));
         }
     }
@@ -286,7 +298,7 @@ impl Scheduler {
     }
 
     pub fn state(&self, job: JobKey) -> Option<&JobState> {
-        self.jobs.get(&job)
+        self.job(job)
     }
 
     /// The wind record (group, record) of a chain.
@@ -304,35 +316,48 @@ impl Scheduler {
         held: &HashSet<(u32, u64)>,
     ) -> Vec<Lease> {
         self.expire(now);
-        let mut picked: Vec<ReadyKey> = Vec::new();
+        let mut picked: Vec<u64> = Vec::with_capacity(max.min(self.ready.len()));
         if !held.is_empty() {
-            let mut candidates: Vec<ReadyKey> = Vec::new();
-            for rec in held {
-                if let Some(set) = self.ready_by_record.get(rec) {
-                    candidates.extend(set.iter().take(max));
+            // Ready jobs of a record are contiguous in `ready` (it is ordered by record first); those of
+            // the held wind group are picked out of that range.
+            let mut candidates: Vec<u64> = Vec::new();
+            for &(g, r) in held {
+                if r >= MAX_RECORDS {
+                    continue;
                 }
+                candidates.extend(
+                    self.ready
+                        .range(pack(r, 0, 0)..pack(r + 1, 0, 0))
+                        .filter(|k| self.wind_group[unpack(**k).1 as usize] == g)
+                        .take(max),
+                );
             }
             candidates.sort_unstable();
             picked.extend(candidates.into_iter().take(max));
         }
-
-        for &k in &self.ready {
-            if picked.len() == max {
-                break;
-            }
-            if !picked.contains(&k) {
-                picked.push(k);
-            }
+        if picked.is_empty() {
+            picked.extend(self.ready.iter().take(max));
+        } else if picked.len() < max {
+            let chosen: HashSet<u64> = picked.iter().copied().collect();
+            let more: Vec<u64> = self
+                .ready
+                .iter()
+                .filter(|k| !chosen.contains(k))
+                .take(max - picked.len())
+                .copied()
+                .collect();
+            picked.extend(more);
         }
         let deadline = now + self.policy.lease_ms;
         let mut out = Vec::with_capacity(picked.len());
-        for k in picked {
-            self.pop_ready(&k);
-            let job = JobKey {
-                chain: k.3,
-                speed: k.2,
+        for p in picked {
+            self.ready.remove(&p);
+            let (r, sc, speed) = unpack(p);
+            let Some(chain) = self.chain(sc, r) else {
+                continue;
             };
-            let attempts = match self.jobs.get(&job) {
+            let job = JobKey { chain, speed };
+            let attempts = match self.job(job) {
                 Some(JobState::Ready { attempts }) => *attempts,
                 _ => continue,
             };
@@ -367,18 +392,21 @@ impl Scheduler {
         let deadline = now + self.policy.lease_ms;
         let mut cancelled = Vec::new();
         for j in jobs {
-            match self.jobs.get_mut(j) {
+            let old = match self.job_mut(*j) {
                 Some(JobState::Leased {
                     worker: w,
                     deadline: d,
                     ..
-                }) if *w == worker => {
-                    self.deadlines.remove(&(*d, *j));
-                    *d = deadline;
+                }) if *w == worker => Some(std::mem::replace(d, deadline)),
+                _ => None,
+            };
+            match old {
+                Some(d) => {
+                    self.deadlines.remove(&(d, *j));
                     self.deadlines.insert((deadline, *j));
                     self.changed_jobs.push(*j);
                 }
-                _ => cancelled.push(*j),
+                None => cancelled.push(*j),
             }
         }
         (deadline, cancelled)
@@ -392,7 +420,7 @@ impl Scheduler {
         for &j in jobs {
             if let Some(&JobState::Leased {
                 worker: w, attempt, ..
-            }) = self.jobs.get(&j)
+            }) = self.job(j)
             {
                 if w == worker {
                     self.drop_deadline(j);
@@ -416,7 +444,7 @@ impl Scheduler {
             self.deadlines.pop_first();
             if let Some(JobState::Leased {
                 attempt, deadline, ..
-            }) = self.jobs.get(&job)
+            }) = self.job(job)
             {
                 if *deadline == d {
                     let attempt = *attempt;
@@ -441,7 +469,7 @@ impl Scheduler {
 
     /// A worker reports a result (η_G) for a job it was leased (or whose lease expired).
     pub fn complete(&mut self, job: JobKey, eta_g: f64) -> ReportOutcome {
-        let Some(st) = self.jobs.get(&job) else {
+        let Some(st) = self.job(job) else {
             return ReportOutcome::Unknown;
         };
         match st {
@@ -462,7 +490,7 @@ impl Scheduler {
 
     /// A worker reports a failure; retryable failures return to the queue until `max_attempts`.
     pub fn fail(&mut self, job: JobKey, attempt: u32, error: String, retryable: bool) {
-        match self.jobs.get(&job) {
+        match self.job(job) {
             Some(JobState::Leased { attempt: a, .. }) if *a == attempt => {
                 let attempts = if retryable {
                     attempt
@@ -477,11 +505,16 @@ impl Scheduler {
 
     /// Puts parked failed jobs back in the queue with fresh attempts (`wvbi retry --failed`).
     pub fn retry_failed(&mut self) -> usize {
+        let n = self.speeds.max(1) as usize;
         let failed: Vec<JobKey> = self
             .jobs
             .iter()
+            .enumerate()
             .filter(|(_, s)| matches!(s, JobState::Failed { .. }))
-            .map(|(k, _)| *k)
+            .map(|(i, _)| JobKey {
+                chain: (i / n) as u32,
+                speed: (i % n) as u16,
+            })
             .collect();
         for k in &failed {
             self.requeue(*k, 0, String::new());
@@ -492,7 +525,7 @@ impl Scheduler {
     /// Releases the next rung after a safe result, stops the ladder at an accident, and records V_c.
     fn advance_ladder(&mut self, chain: u32) {
         let n = self.speeds;
-        let eta = |s: &Self, sp: u16| match s.jobs.get(&JobKey { chain, speed: sp }) {
+        let eta = |s: &Self, sp: u16| match s.job(JobKey { chain, speed: sp }) {
             Some(JobState::Done { eta_g }) => Some(*eta_g),
             _ => None,
         };
@@ -509,8 +542,7 @@ impl Scheduler {
                 None => {
                     all_known = false;
                     if self.policy.stop_at_first_accident {
-                        if let Some(JobState::Waiting) = self.jobs.get(&JobKey { chain, speed: sp })
-                        {
+                        if let Some(JobState::Waiting) = self.job(JobKey { chain, speed: sp }) {
                             let (sc, r) = self.chains[chain as usize];
                             let k = JobKey { chain, speed: sp };
                             let attempts = self.restored_attempts.get(&k).copied().unwrap_or(0);
@@ -527,7 +559,7 @@ impl Scheduler {
             if self.policy.stop_at_first_accident {
                 for sp in a + 1..n {
                     let k = JobKey { chain, speed: sp };
-                    if let Some(JobState::Waiting) = self.jobs.get(&k) {
+                    if let Some(JobState::Waiting) = self.job(k) {
                         self.set(k, JobState::Skipped);
                     }
                 }
@@ -550,13 +582,47 @@ impl Scheduler {
         }
     }
 
+    fn index(&self, k: JobKey) -> usize {
+        k.chain as usize * self.speeds as usize + k.speed as usize
+    }
+
+    fn job(&self, k: JobKey) -> Option<&JobState> {
+        if k.speed >= self.speeds {
+            return None;
+        }
+        self.jobs.get(self.index(k))
+    }
+
+    fn job_mut(&mut self, k: JobKey) -> Option<&mut JobState> {
+        if k.speed >= self.speeds {
+            return None;
+        }
+        let i = self.index(k);
+        self.jobs.get_mut(i)
+    }
+
     /// Sets a job's state, keeping the counts and journalling the change.
     fn set(&mut self, job: JobKey, st: JobState) {
-        self.counts[state_index(&st)] += 1;
-        if let Some(old) = self.jobs.insert(job, st) {
-            self.counts[state_index(&old)] -= 1;
+        let i = self.index(job);
+        if i >= self.jobs.len() {
+            self.counts[0] += i + 1 - self.jobs.len();
+            self.jobs.resize(i + 1, JobState::Waiting);
         }
+        self.counts[state_index(&st)] += 1;
+        let old = std::mem::replace(&mut self.jobs[i], st);
+        self.counts[state_index(&old)] -= 1;
         self.changed_jobs.push(job);
+    }
+
+    /// Adds jobs and chains to the journal (the shell puts back the changes of a restore that the store
+    /// does not already hold).
+    pub fn journal(
+        &mut self,
+        jobs: impl Iterator<Item = JobKey>,
+        chains: impl Iterator<Item = u32>,
+    ) {
+        self.changed_jobs.extend(jobs);
+        self.changed_chains.extend(chains);
     }
 
     /// The jobs and chains whose state changed since the last call, for the shell to persist (a job may

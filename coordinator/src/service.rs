@@ -86,7 +86,52 @@ impl Farm {
                 Some((k, st))
             });
         let known: Vec<(JobKey, JobState)> = known.collect();
-        let sched = Scheduler::restore(policy, wind_group, speeds, &chains, known);
+        let mut sched = Scheduler::restore(policy, wind_group, speeds, &chains, known);
+        // Journal only what differs from the store.
+        let n = speeds as usize;
+        let db_state = |k: &JobKey| -> u8 {
+            let id = job_ids[k.chain as usize * n + k.speed as usize] as usize;
+            loaded
+                .job_states
+                .get(id.wrapping_sub(1))
+                .copied()
+                .unwrap_or(u8::MAX)
+        };
+        let code = |st: Option<&JobState>| -> u8 {
+            match st {
+                Some(JobState::Waiting) | None => 0,
+                Some(JobState::Ready { .. }) => 1,
+                Some(JobState::Leased { .. }) => 2,
+                Some(JobState::Done { .. }) => 3,
+                Some(JobState::Skipped) => 4,
+                Some(JobState::Failed { .. }) => 5,
+            }
+        };
+        {
+            let (jobs, chains_changed) = sched.drain_changes();
+            let keep: HashSet<JobKey> = jobs
+                .into_iter()
+                .filter(|k| code(sched.state(*k)) != db_state(k))
+                .collect();
+            let chains_keep: Vec<u32> = chains_changed
+                .into_iter()
+                .filter(|c| {
+                    let now = sched.critical_speed(*c);
+                    let stored = loaded.critical.get(c);
+                    match (now, stored) {
+                        (None, None) => false,
+                        (Some(_), None) | (None, Some(_)) => true,
+                        (Some(CriticalSpeed::Censored), Some((_, censored))) => !censored,
+                        (Some(CriticalSpeed::Found(r)), Some((v, censored))) => {
+                            let m_s = r.map_or(0.0, |r| loaded.speeds[r as usize].1.m_s);
+                            *censored || m_s.to_bits() != v.to_bits()
+                        }
+                    }
+                })
+                .collect();
+            // Put the changes the store does not hold back in the journal.
+            sched.journal(keep.into_iter(), chains_keep.into_iter());
+        }
         let next_worker = loaded.max_worker_id + 1;
         Farm {
             sched,

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
+use futures_util::TryStreamExt;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Connection, QueryBuilder, Row, SqliteConnection, SqlitePool};
 use tokio::sync::{mpsc, oneshot};
@@ -47,7 +48,8 @@ pub fn default_db(campaign_name: &str) -> PathBuf {
     PathBuf::from(format!("{safe}.wvbi.sqlite"))
 }
 
-fn options(path: &Path, create: bool) -> SqliteConnectOptions {
+/// Connection options. `cache_kib`: SQLite's page cache per connection.
+fn options(path: &Path, create: bool, cache_kib: u32) -> SqliteConnectOptions {
     SqliteConnectOptions::new()
         .filename(path)
         .create_if_missing(create)
@@ -55,7 +57,7 @@ fn options(path: &Path, create: bool) -> SqliteConnectOptions {
         .synchronous(SqliteSynchronous::Normal)
         .busy_timeout(Duration::from_secs(30))
         .foreign_keys(true)
-        .pragma("cache_size", "-4000")
+        .pragma("cache_size", format!("-{cache_kib}"))
 }
 
 /// Opens a store, applying the migrations. `create`: make the file if it does not exist.
@@ -67,8 +69,8 @@ pub async fn open(path: &Path, create: bool) -> Result<SqlitePool> {
         );
     }
     let pool = SqlitePoolOptions::new()
-        .max_connections(4)
-        .connect_with(options(path, create))
+        .max_connections(2)
+        .connect_with(options(path, create, 1024))
         .await
         .with_context(|| format!("{}: cannot open the database", path.display()))?;
     MIGRATOR.run(&pool).await.with_context(|| {
@@ -82,7 +84,7 @@ pub async fn open(path: &Path, create: bool) -> Result<SqlitePool> {
 
 /// Opens a second connection for the writer.
 pub async fn writer_connection(path: &Path) -> Result<SqliteConnection> {
-    SqliteConnection::connect_with(&options(path, false))
+    SqliteConnection::connect_with(&options(path, false, 1024))
         .await
         .with_context(|| format!("{}: cannot open the database", path.display()))
 }
@@ -136,6 +138,20 @@ pub fn expand(c: &Campaign) -> Result<(Vec<ScenarioRow>, Vec<SpeedRow>, u64, &'s
             track_mm: milli(v.model.track_distance),
             vehicle: s.vehicle,
         });
+    }
+    use crate::scheduler::{MAX_RECORDS, MAX_SCENARIOS, MAX_SPEEDS};
+    if out.len() >= MAX_SCENARIOS
+        || m.speeds.values().len() >= MAX_SPEEDS
+        || m.records >= MAX_RECORDS
+    {
+        bail!(
+            "{}: [matrix] is too large: {} scenarios, {} speeds, {} records (allowed: fewer than {MAX_SCENARIOS}, \
+             {MAX_SPEEDS} and {MAX_RECORDS})",
+            c.spec.name,
+            out.len(),
+            m.speeds.values().len(),
+            m.records
+        );
     }
     let speeds = m
         .speeds
@@ -413,13 +429,17 @@ pub async fn apply_campaign(
         });
         q.build().execute(&mut *tx).await?;
     }
+    // Jobs: the cross product of chains and speeds. Their first state is what the scheduler will
+    // derive (the lowest rung ready when ladders stop at the first accident, every rung otherwise), so
+    // that starting the coordinator rewrites nothing.
     sqlx::query(
-        "INSERT INTO jobs (chain_id, speed_id, updated_ms) \
-         SELECT c.id, s.id, ? FROM chains c CROSS JOIN speeds s \
-         WHERE NOT EXISTS (SELECT 1 FROM jobs j WHERE j.chain_id = c.id AND j.speed_id = s.id) \
-         ORDER BY c.id, s.value",
+        "INSERT INTO jobs (chain_id, speed_id, state, updated_ms) \
+         SELECT c.id, s.id, CASE WHEN ?2 OR s.value = (SELECT min(value) FROM speeds) THEN 'ready' ELSE 'waiting' END, ?1 \
+         FROM chains c CROSS JOIN speeds s \
+         WHERE NOT EXISTS (SELECT 1 FROM jobs j WHERE j.chain_id = c.id AND j.speed_id = s.id)",
     )
     .bind(now_ms())
+    .bind(!campaign.spec.policy.stop_at_first_accident)
     .execute(&mut *tx)
     .await?;
     tx.commit().await?;
@@ -439,9 +459,21 @@ pub struct Loaded {
     pub unit: String,
     /// Per job id − 1: (chain index, rung).
     pub jobs: Vec<(u32, u16)>,
+    /// Per job id − 1: the stored state, as [`state_code`] gives it.
+    pub job_states: Vec<u8>,
+    /// Stored V_c by chain index: (V_c m/s, censored).
+    pub critical: HashMap<u32, (f64, bool)>,
     /// Jobs whose state matters for a restart.
     pub known: Vec<KnownJob>,
     pub max_worker_id: u64,
+}
+
+/// The stored job states, as small codes.
+pub const STATES: [&str; 6] = ["waiting", "ready", "leased", "done", "skipped", "failed"];
+
+/// The code of a stored state (its index in [`STATES`]).
+pub fn state_code(s: &str) -> u8 {
+    STATES.iter().position(|x| *x == s).unwrap_or(0) as u8
 }
 
 /// A job whose state matters for a restart: (job id, state, attempts, last error, η_G).
@@ -486,17 +518,19 @@ pub async fn load(pool: &SqlitePool) -> Result<Loaded> {
             records: r.get::<i64, _>(8) as u64,
         });
     }
-    let rows: Vec<(i64, i64, i64, i64, i64)> = sqlx::query_as(
-        "SELECT id, scenario_id, record, wind_seed, road_seed FROM chains ORDER BY id",
-    )
-    .fetch_all(pool)
-    .await?;
-    let mut chains = Vec::with_capacity(rows.len());
-    for (i, (id, sc, r, ws, rs)) in rows.into_iter().enumerate() {
-        if id != i as i64 + 1 {
-            bail!("chain ids are not dense (id {id} at position {i}); the database was edited");
+    let mut chains = Vec::new();
+    {
+        let mut rows = sqlx::query_as::<_, (i64, i64, i64, i64, i64)>(
+            "SELECT id, scenario_id, record, wind_seed, road_seed FROM chains ORDER BY id",
+        )
+        .fetch(pool);
+        while let Some((id, sc, r, ws, rs)) = rows.try_next().await? {
+            let i = chains.len();
+            if id != i as i64 + 1 {
+                bail!("chain ids are not dense (id {id} at position {i}); the database was edited");
+            }
+            chains.push(((sc - 1) as u32, r as u64, ws as u64, rs as u64));
         }
-        chains.push(((sc - 1) as u32, r as u64, ws as u64, rs as u64));
     }
     let rows: Vec<(i64, f64, String, f64, f64)> =
         sqlx::query_as("SELECT id, value, unit, m_s, kmh FROM speeds ORDER BY value")
@@ -512,16 +546,37 @@ pub async fn load(pool: &SqlitePool) -> Result<Loaded> {
         .enumerate()
         .map(|(i, (id, _))| (*id, i as u16))
         .collect();
-    let rows: Vec<(i64, i64, i64)> =
-        sqlx::query_as("SELECT id, chain_id, speed_id FROM jobs ORDER BY id")
-            .fetch_all(pool)
-            .await?;
-    let mut jobs = Vec::with_capacity(rows.len());
-    for (i, (id, chain, speed)) in rows.into_iter().enumerate() {
-        if id != i as i64 + 1 {
-            bail!("job ids are not dense (id {id} at position {i}); the database was edited");
+    let n_jobs: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs")
+        .fetch_one(pool)
+        .await?;
+    let mut jobs = Vec::with_capacity(n_jobs as usize);
+    let mut job_states = Vec::with_capacity(n_jobs as usize);
+    {
+        let mut rows = sqlx::query_as::<_, (i64, i64, i64, String)>(
+            "SELECT id, chain_id, speed_id, state FROM jobs ORDER BY id",
+        )
+        .fetch(pool);
+        while let Some((id, chain, speed, state)) = rows.try_next().await? {
+            let i = jobs.len();
+            if id != i as i64 + 1 {
+                bail!("job ids are not dense (id {id} at position {i}); the database was edited");
+            }
+            let Some(&r) = rung.get(&speed) else {
+                bail!("job {id} refers to speed {speed}, which does not exist; the database was edited");
+            };
+            jobs.push(((chain - 1) as u32, r));
+            job_states.push(state_code(&state));
         }
-        jobs.push(((chain - 1) as u32, rung[&speed]));
+    }
+    let mut critical = HashMap::new();
+    {
+        let mut rows = sqlx::query_as::<_, (i64, f64, bool)>(
+            "SELECT chain_id, vc_m_s, censored FROM critical_speeds",
+        )
+        .fetch(pool);
+        while let Some((chain, v, censored)) = rows.try_next().await? {
+            critical.insert((chain - 1) as u32, (v, censored));
+        }
     }
     let rows = sqlx::query(
         "SELECT j.id, j.state, j.attempts, j.last_error, r.eta_g FROM jobs j \
@@ -552,6 +607,8 @@ pub async fn load(pool: &SqlitePool) -> Result<Loaded> {
         speeds,
         unit,
         jobs,
+        job_states,
+        critical,
         known,
         max_worker_id: max_worker_id as u64,
     })
@@ -635,6 +692,35 @@ impl WriteSet {
     }
 }
 
+/// Rows per multi-row result insert.
+const RESULT_CHUNK: usize = 64;
+
+fn insert_results_sql(rows: usize) -> String {
+    let row = format!("({})", vec!["?"; 22].join(", "));
+    format!(
+        "INSERT INTO results (job_id, attempt, eta_o, eta_o_t_s, eta_o_x_m, eta_s, eta_s_t_s, eta_s_x_m, \
+         eta_y, eta_y_t_s, eta_y_x_m, eta_g, eta_g_t_s, eta_g_x_m, governing, steps, solver_version, \
+         worker_id, wall_time_ms, wind_seed, road_seed, reported_ms) VALUES {} ON CONFLICT (job_id) DO NOTHING",
+        vec![row; rows].join(", ")
+    )
+}
+
+static INSERT_RESULT_1: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| insert_results_sql(1));
+static INSERT_RESULT_8: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| insert_results_sql(8));
+static INSERT_RESULT_CHUNK: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| insert_results_sql(RESULT_CHUNK));
+
+/// What the jobs of one grouped update share: (state, attempts, owner, deadline, error).
+type UpdateShape<'a> = (
+    &'a str,
+    Option<u32>,
+    Option<u64>,
+    Option<i64>,
+    Option<&'a str>,
+);
+
 async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Result<()> {
     for chunk in w.workers.chunks(1000) {
         let mut q = QueryBuilder::new(
@@ -653,46 +739,73 @@ async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Resul
         });
         q.build().execute(&mut *conn).await?;
     }
-    if !w.jobs.is_empty() {
-        // One statement per batch: the updates travel as one JSON array (integers and text only, so
-        // nothing is rounded on the way).
-        let json = serde_json::to_string(&w.jobs)?;
+    // Job updates go in groups that share everything but the id (a lease batch shares its owner,
+    // deadline and usually its attempt; every result of a report is `done`): one statement per group,
+    // with the ids as a JSON array of integers.
+    let mut groups: HashMap<UpdateShape, Vec<u64>> = HashMap::new();
+    for u in &w.jobs {
+        groups
+            .entry((
+                u.state,
+                u.attempts,
+                u.owner,
+                u.deadline_ms,
+                u.error.as_deref(),
+            ))
+            .or_default()
+            .push(u.id);
+    }
+    let mut groups: Vec<_> = groups.into_iter().collect();
+    groups.sort_unstable_by_key(|g| g.1[0]);
+    for ((state, attempts, owner, deadline, error), ids) in groups {
         sqlx::query(
-            "UPDATE jobs SET state = u.value ->> 'state', attempts = coalesce(u.value ->> 'attempts', attempts), \
-             lease_owner = u.value ->> 'owner', lease_deadline_ms = u.value ->> 'deadline_ms', \
-             last_error = coalesce(u.value ->> 'error', last_error), updated_ms = ?2 \
-             FROM json_each(?1) AS u WHERE jobs.id = u.value ->> 'id'",
+            "UPDATE jobs SET state = ?1, attempts = coalesce(?2, attempts), lease_owner = ?3, \
+             lease_deadline_ms = ?4, last_error = coalesce(?5, last_error), updated_ms = ?6 \
+             WHERE id IN (SELECT value FROM json_each(?7))",
         )
-        .bind(json)
+        .bind(state)
+        .bind(attempts.map(|a| a as i64))
+        .bind(owner.map(|o| o as i64))
+        .bind(deadline)
+        .bind(error)
         .bind(now)
+        .bind(serde_json::to_string(&ids)?)
         .execute(&mut *conn)
         .await?;
     }
-    // Floats go as bound parameters (exact), 21 per row.
-    for chunk in w.results.chunks(1500) {
-        let mut q = QueryBuilder::new(
-            "INSERT INTO results (job_id, attempt, eta_o, eta_o_t_s, eta_o_x_m, eta_s, eta_s_t_s, eta_s_x_m, \
-             eta_y, eta_y_t_s, eta_y_x_m, eta_g, eta_g_t_s, eta_g_x_m, governing, steps, solver_version, \
-             worker_id, wall_time_ms, wind_seed, road_seed, reported_ms) ",
-        );
-        q.push_values(chunk, |mut b, r| {
-            b.push_bind(r.job_id as i64).push_bind(r.attempt as i64);
+    // Floats go as bound parameters (exact). Rows go in statements of RESULT_CHUNK rows, then of 8,
+    // then one by one: three statement texts, each prepared once and cached by the connection.
+    let mut rest = &w.results[..];
+    while !rest.is_empty() {
+        let (n, sql): (usize, &str) = if rest.len() >= RESULT_CHUNK {
+            (RESULT_CHUNK, &INSERT_RESULT_CHUNK)
+        } else if rest.len() >= 8 {
+            (8, &INSERT_RESULT_8)
+        } else {
+            (1, &INSERT_RESULT_1)
+        };
+        let (chunk, tail) = rest.split_at(n);
+        rest = tail;
+        let mut q = sqlx::query(sql);
+        for r in chunk {
+            q = q.bind(r.job_id as i64).bind(r.attempt as i64);
             for m in &r.eta {
-                b.push_bind(m.map(|m| m.value))
-                    .push_bind(m.map(|m| m.t_s))
-                    .push_bind(m.map(|m| m.x_m));
+                q = q
+                    .bind(m.map(|m| m.value))
+                    .bind(m.map(|m| m.t_s))
+                    .bind(m.map(|m| m.x_m));
             }
-            b.push_bind(r.governing)
-                .push_bind(r.steps as i64)
-                .push_bind(&r.solver_version)
-                .push_bind(r.worker_id as i64)
-                .push_bind(r.wall_time_ms as i64)
-                .push_bind(r.wind_seed as i64)
-                .push_bind(r.road_seed as i64)
-                .push_bind(now);
-        });
-        q.push(" ON CONFLICT (job_id) DO NOTHING");
-        q.build().execute(&mut *conn).await?;
+            q = q
+                .bind(r.governing)
+                .bind(r.steps as i64)
+                .bind(r.solver_version.clone())
+                .bind(r.worker_id as i64)
+                .bind(r.wall_time_ms as i64)
+                .bind(r.wind_seed as i64)
+                .bind(r.road_seed as i64)
+                .bind(now);
+        }
+        q.execute(&mut *conn).await?;
     }
     for c in &w.critical {
         match c.value {

@@ -34,6 +34,7 @@ spec:
         - |
           set -e
           wvbi results --db /var/lib/wvbi/campaign.sqlite --csv > /var/lib/wvbi/results.csv
+          rm -f /var/lib/wvbi/backup.sqlite    # wvbi backup refuses to overwrite
           wvbi backup --db /var/lib/wvbi/campaign.sqlite --out /var/lib/wvbi/backup.sqlite
           wvbi status --db /var/lib/wvbi/campaign.sqlite
           touch /tmp/ready

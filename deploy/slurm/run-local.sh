@@ -279,8 +279,11 @@ coord=$(sbatch --parsable --chdir="$run_dir" --time=UNLIMITED \
     "$script_dir/coordinator.sbatch" "$campaign")
 our_jobs+=("$coord")
 log "coordinator job $coord: wvbi serve $campaign --db $db"
+# No --dependency=after: here (on a cluster, do use it): the scheduler would only release the
+# workers on its next pass, ~30 s later. Submitted second, they start after the coordinator and
+# wait for the address file that this coordinator job writes.
 export WVBI_COORD_JOBID=$coord
-wjob=$(sbatch --parsable --chdir="$run_dir" --dependency="after:$coord" \
+wjob=$(sbatch --parsable --chdir="$run_dir" \
     --ntasks="$workers" --cpus-per-task="$worker_cpus" --time=UNLIMITED \
     "$script_dir/workers.sbatch")
 our_jobs+=("$wjob")
