@@ -43,3 +43,62 @@ pub fn run(args: &[&str]) -> std::process::Output {
         .output()
         .expect("wvbi runs")
 }
+
+/// Path of the `wvbi-worker` binary of the same profile as this test, built on first use.
+pub fn wvbi_worker() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        let dir = wvbi().parent().expect("profile dir").to_path_buf();
+        let release = dir.file_name().is_some_and(|n| n == "release");
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.args(["build", "-q", "-p", "wvbi-worker", "--bin", "wvbi-worker"])
+            .current_dir(root());
+        if release {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().expect("cargo runs");
+        assert!(status.success(), "building wvbi-worker failed");
+        dir.join("wvbi-worker")
+    })
+}
+
+/// Runs `wvbi` in `dir`.
+pub fn run_in(dir: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(wvbi())
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("wvbi runs")
+}
+
+/// Writes a small campaign of the paper's shape into `dir` (the example bridge and vehicles, by absolute
+/// path) with the given `[matrix]` body, and returns its path.
+pub fn tiny_campaign(dir: &Path, name: &str, matrix: &str) -> PathBuf {
+    let ex = root().join("examples");
+    let text = std::fs::read_to_string(ex.join("quick.toml")).expect("examples/quick.toml");
+    let head = text.split("[matrix]").next().expect("matrix section");
+    let head = head
+        .replace("name = \"quick\"", &format!("name = \"{name}\""))
+        .replace(
+            "bridge = \"orwell.toml\"",
+            &format!("bridge = \"{}\"", ex.join("orwell.toml").display()),
+        )
+        .replace(
+            "file = \"vehicles/",
+            &format!("file = \"{}/vehicles/", ex.display()),
+        );
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, format!("{head}[matrix]\n{matrix}")).expect("write campaign");
+    path
+}
+
+/// The matrix of the end-to-end farm tests: Lane 1 at 70° and Lane 4 at 110° (one shared wind group),
+/// one gust, one vehicle, a seven-rung ladder stopped at the first accident, `records` records.
+pub fn tiny_matrix(records: u64) -> String {
+    format!(
+        "cases = [{{ lane = 1, beta_deg = [70] }}, {{ lane = 4, beta_deg = [110] }}]\n\
+         gusts_m_s = [28.16]\nvehicles = [\"vehicle1\"]\n\
+         speeds = {{ from = 20, to = 80, step = 10, unit = \"mph\" }}\nrecords = {records}\n\n\
+         [policy]\nstop_at_first_accident = true\nlease_s = 20\nmax_attempts = 3\n"
+    )
+}

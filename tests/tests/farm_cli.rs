@@ -1,0 +1,344 @@
+//! End-to-end tests of the campaign farm with real processes on loopback: `wvbi run` (complete, resume,
+//! extend, refuse), `wvbi serve` with two `wvbi-worker` processes where a worker and the coordinator are
+//! `kill -9`'d, a wrong token, a malformed campaign, and the query commands.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{run_in, tiny_campaign, tiny_matrix, wvbi, wvbi_worker};
+
+fn ok(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "command failed ({:?}):\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Rows of `wvbi results --csv` keyed by (β, lane, gust, vehicle, record, speed), with the columns that
+/// must not depend on who computed a result or when (η maxima with where and when, mode, steps, seeds).
+fn physics_rows(csv: &str) -> BTreeMap<String, String> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let key_cols: Vec<usize> = ["beta_deg", "lane", "u3s_m_s", "vehicle", "record", "speed"]
+        .iter()
+        .map(|c| col(c))
+        .collect();
+    let skip: Vec<usize> = ["job_id", "attempt", "worker_id", "wall_time_ms"]
+        .iter()
+        .map(|c| col(c))
+        .collect();
+    let mut out = BTreeMap::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f.len(), header.len(), "row `{l}`");
+        let key: Vec<&str> = key_cols.iter().map(|&i| f[i]).collect();
+        let val: Vec<&str> = (0..f.len())
+            .filter(|i| !skip.contains(i) && !key_cols.contains(i))
+            .map(|i| f[i])
+            .collect();
+        let prev = out.insert(key.join(","), val.join(","));
+        assert!(prev.is_none(), "a job appears twice: {l}");
+    }
+    out
+}
+
+fn status(dir: &Path, db: &str) -> serde_json::Value {
+    let s = ok(&run_in(dir, &["status", "--db", db, "--json"]));
+    serde_json::from_str(&s).expect("status JSON")
+}
+
+fn done(dir: &Path, db: &str) -> i64 {
+    status(dir, db)["jobs"]["done"].as_i64().unwrap_or(0)
+}
+
+/// Waits (bounded) until `cond` holds.
+fn wait_for(what: &str, timeout_s: u64, mut cond: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !cond() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(timeout_s),
+            "timed out after {timeout_s} s waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+struct Serve {
+    child: Child,
+    addr: String,
+}
+
+fn serve(dir: &Path, campaign: &Path, db: &str, listen: &str, token: &str) -> Serve {
+    let mut child = Command::new(wvbi())
+        .args(["serve"])
+        .arg(campaign)
+        .args(["--listen", listen, "--db", db, "--token", token])
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("wvbi serve starts");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("serve prints its address");
+    let addr = line.trim().to_string();
+    assert!(
+        addr.starts_with("127.0.0.1:") && !addr.ends_with(":0"),
+        "first line is the bound address, got `{addr}`"
+    );
+    Serve { child, addr }
+}
+
+fn worker(dir: &Path, addr: &str, token: &str) -> Child {
+    Command::new(wvbi_worker())
+        .args(["--coordinator", &format!("http://{addr}"), "--token", token])
+        .args(["--threads", "1", "--cache-mb", "256"])
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("wvbi-worker starts")
+}
+
+fn wait_exit(child: &mut Child, timeout_s: u64) -> std::process::ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            return s;
+        }
+        if t0.elapsed() > Duration::from_secs(timeout_s) {
+            let _ = child.kill();
+            panic!("process did not exit within {timeout_s} s");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn run_completes_resumes_extends_and_refuses_changes() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(3));
+    let c = campaign.to_str().expect("utf-8 path");
+    let out = run_in(dir, &["run", c, "--db", "a.sqlite", "--workers", "2", "--quiet"]);
+    ok(&out);
+    let st = status(dir, "a.sqlite");
+    let j = &st["jobs"];
+    assert_eq!(j["waiting"].as_i64().unwrap() + j["ready"].as_i64().unwrap() + j["leased"].as_i64().unwrap(), 0);
+    assert_eq!(j["failed"], 0);
+    let n_done = j["done"].as_i64().unwrap();
+    assert_eq!(n_done + j["skipped"].as_i64().unwrap(), 2 * 3 * 7, "every job is done or skipped");
+    let csv = ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"]));
+    let rows = physics_rows(&csv);
+    assert_eq!(rows.len() as i64, n_done, "results lists every result once");
+    // V_c per record: every ladder decided, consistent with the η of its rungs.
+    let vc: serde_json::Value = serde_json::from_str(&ok(&run_in(
+        dir,
+        &["results", "--db", "a.sqlite", "--vc", "--json"],
+    )))
+    .expect("json");
+    let vc = vc.as_array().expect("array");
+    assert_eq!(vc.len(), 6);
+    let all: serde_json::Value = serde_json::from_str(&ok(&run_in(
+        dir,
+        &["results", "--db", "a.sqlite", "--json"],
+    )))
+    .expect("json");
+    for v in vc {
+        let rungs: Vec<&serde_json::Value> = all
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["beta_deg"] == v["beta_deg"] && r["record"] == v["record"])
+            .collect();
+        let first_accident = rungs
+            .iter()
+            .filter(|r| r["eta_g"].as_f64().unwrap() >= 1.0)
+            .map(|r| r["speed_kmh"].as_f64().unwrap())
+            .fold(f64::INFINITY, f64::min);
+        let highest_safe_below = rungs
+            .iter()
+            .filter(|r| r["speed_kmh"].as_f64().unwrap() < first_accident)
+            .map(|r| r["speed_kmh"].as_f64().unwrap())
+            .fold(0.0, f64::max);
+        assert_eq!(v["vc_kmh"].as_f64().unwrap(), highest_safe_below, "{v}");
+        assert_eq!(v["censored"] == 1, first_accident.is_infinite(), "{v}");
+        // The ladder stopped at the first accident: no rung above it ran.
+        assert!(rungs
+            .iter()
+            .all(|r| r["speed_kmh"].as_f64().unwrap() <= first_accident));
+    }
+
+    // Again: nothing is redone and nothing changes.
+    let out = run_in(dir, &["run", c, "--db", "a.sqlite", "--quiet"]);
+    ok(&out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nothing left to run"));
+    assert_eq!(ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"])), csv);
+
+    // Replay a stored job with its time histories: the same numbers, bit for bit.
+    let first_job = csv.lines().nth(1).unwrap().split(',').next().unwrap().to_string();
+    let out = ok(&run_in(
+        dir,
+        &["simulate", "--db", "a.sqlite", "--job", &first_job, "--out", "h.csv"],
+    ));
+    assert!(out.contains("identical to the stored result, bit for bit"), "{out}");
+    let hist = std::fs::read_to_string(dir.join("h.csv")).expect("history");
+    assert!(hist.lines().next().unwrap().starts_with("t,"));
+    assert!(hist.lines().count() > 100);
+
+    // A consistent copy, also of a live database.
+    ok(&run_in(dir, &["backup", "--db", "a.sqlite", "--out", "b.sqlite"]));
+    assert_eq!(ok(&run_in(dir, &["results", "--db", "b.sqlite", "--csv"])), csv);
+
+    // Adding records extends the campaign and keeps every result.
+    tiny_campaign(dir, "tiny", &tiny_matrix(4));
+    let out = run_in(dir, &["run", c, "--db", "a.sqlite", "--quiet"]);
+    ok(&out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("campaign extended (records 3 → 4)"));
+    let rows4 = physics_rows(&ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"])));
+    assert!(rows4.len() > rows.len());
+    for (k, v) in &rows {
+        assert_eq!(rows4.get(k), Some(v), "result {k} kept unchanged");
+    }
+
+    // Any other change is refused with the list of what changed, and writes nothing.
+    let text = std::fs::read_to_string(&campaign).unwrap();
+    std::fs::write(
+        &campaign,
+        text.replace("seed = 20260101", "seed = 7")
+            .replace("gusts_m_s = [28.16]", "gusts_m_s = [22.21]"),
+    )
+    .unwrap();
+    let before = ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"]));
+    let out = run_in(dir, &["run", c, "--db", "a.sqlite", "--quiet"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("seed: 20260101 → 7"), "{err}");
+    assert!(err.contains("matrix.gusts_m_s: 28.16 removed"), "{err}");
+    assert_eq!(ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"])), before);
+}
+
+#[test]
+fn kill9_of_a_worker_and_of_the_coordinator_loses_and_repeats_nothing() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(8));
+    let c = campaign.to_str().unwrap();
+    // The reference: one uninterrupted local run.
+    ok(&run_in(dir, &["run", c, "--db", "ref.sqlite", "--workers", "2", "--quiet"]));
+    let reference = physics_rows(&ok(&run_in(dir, &["results", "--db", "ref.sqlite", "--csv"])));
+    let ref_vc = ok(&run_in(dir, &["results", "--db", "ref.sqlite", "--vc", "--csv"]));
+    assert!(reference.len() >= 30, "{} results", reference.len());
+
+    let token = "e2e-secret-token";
+    let mut s = serve(dir, &campaign, "farm.sqlite", "127.0.0.1:0", token);
+    let addr = s.addr.clone();
+    let mut w1 = worker(dir, &addr, token);
+    let mut w2 = worker(dir, &addr, token);
+    wait_for("5 results", 120, || done(dir, "farm.sqlite") >= 5);
+    w1.kill().expect("kill -9 worker 1");
+    let _ = w1.wait();
+    wait_for("12 results", 120, || done(dir, "farm.sqlite") >= 12);
+    s.child.kill().expect("kill -9 the coordinator");
+    let _ = s.child.wait();
+    let at_kill = done(dir, "farm.sqlite");
+    assert!(
+        (at_kill as usize) < reference.len(),
+        "the coordinator was killed mid-run ({at_kill} of {})",
+        reference.len()
+    );
+    // Worker 2 keeps retrying; the coordinator comes back on the same address with a new worker.
+    std::thread::sleep(Duration::from_millis(500));
+    let mut s = serve(dir, &campaign, "farm.sqlite", &addr, token);
+    let mut w3 = worker(dir, &addr, token);
+    let st = wait_exit(&mut s.child, 240);
+    assert!(st.success(), "serve exits 0 once the campaign is complete");
+    assert!(wait_exit(&mut w2, 60).success());
+    assert!(wait_exit(&mut w3, 60).success());
+
+    let csv = ok(&run_in(dir, &["results", "--db", "farm.sqlite", "--csv"]));
+    let got = physics_rows(&csv);
+    assert_eq!(got.len(), reference.len(), "none missing, none extra");
+    for (k, v) in &reference {
+        assert_eq!(got.get(k), Some(v), "job {k}: identical η to the uninterrupted run");
+    }
+    assert_eq!(
+        ok(&run_in(dir, &["results", "--db", "farm.sqlite", "--vc", "--csv"])),
+        ref_vc
+    );
+    let st = status(dir, "farm.sqlite");
+    assert_eq!(st["jobs"]["failed"], 0);
+    assert!(st["workers"].as_array().unwrap().len() >= 4, "{st}");
+}
+
+#[test]
+fn a_wrong_token_is_refused_and_leases_nothing() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(2));
+    let mut s = serve(dir, &campaign, "t.sqlite", "127.0.0.1:0", "right-token");
+    let mut w = worker(dir, &s.addr, "wrong-token");
+    let code = wait_exit(&mut w, 30);
+    assert_eq!(code.code(), Some(3), "a rejected token ends the worker with status 3");
+    let st = status(dir, "t.sqlite");
+    assert_eq!(st["jobs"]["leased"], 0);
+    assert_eq!(st["jobs"]["done"], 0);
+    assert_eq!(st["workers"].as_array().unwrap().len(), 0, "{st}");
+    // SIGTERM stops the coordinator cleanly.
+    let pid = s.child.id().to_string();
+    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    assert!(wait_exit(&mut s.child, 30).success());
+}
+
+#[test]
+fn a_malformed_campaign_is_refused_and_writes_nothing() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let campaign = tiny_campaign(
+        dir,
+        "bad",
+        &tiny_matrix(2).replace("vehicles = [\"vehicle1\"]", "vehicles = [\"vehicle9\"]"),
+    );
+    let c = campaign.to_str().unwrap();
+    for args in [
+        vec!["run", c, "--db", "x.sqlite"],
+        vec!["serve", c, "--listen", "127.0.0.1:0", "--db", "x.sqlite"],
+    ] {
+        let out = run_in(dir, &args);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("vehicle9"), "{err}");
+        assert!(!dir.join("x.sqlite").exists(), "nothing written");
+    }
+    let bad = tiny_campaign(dir, "bad2", &tiny_matrix(2).replace("records = 2", "records = -1"));
+    let out = run_in(dir, &["run", bad.to_str().unwrap(), "--db", "y.sqlite"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad2.toml") && err.contains("records"), "{err}");
+    assert!(!dir.join("y.sqlite").exists());
+    // A non-loopback address needs TLS or --insecure.
+    let good = tiny_campaign(dir, "good", &tiny_matrix(1));
+    let out = run_in(
+        dir,
+        &["serve", good.to_str().unwrap(), "--listen", "0.0.0.0:0", "--db", "z.sqlite"],
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--insecure"));
+    assert!(!dir.join("z.sqlite").exists());
+    // Queries on a database that does not exist say so and create nothing.
+    let out = run_in(dir, &["status", "--db", "none.sqlite"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no such database"));
+    assert!(!dir.join("none.sqlite").exists());
+}
