@@ -100,6 +100,7 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
             name: "local".into(),
             mode: wvbi_worker::Mode::Solver,
             lease_batch: 0,
+            give_up_after: None,
         };
         let worker = tokio::spawn(wvbi_worker::run(cfg, stop_rx));
         let t0 = Instant::now();
@@ -207,6 +208,8 @@ pub struct ServeArgs {
     pub tls_cert: Option<PathBuf>,
     pub tls_key: Option<PathBuf>,
     pub insecure: bool,
+    /// Once complete, how long to keep serving at most so that every worker learns it, s.
+    pub linger_s: f64,
 }
 
 fn read_file(p: &Path, what: &str) -> Result<Vec<u8>> {
@@ -273,6 +276,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     rt.block_on(async move {
         let (pool, applied, loaded, policy) = service::prepare(&db, &src).await?;
         describe(&applied, &db);
+        let policy_lease_s = policy.lease_ms as f64 / 1000.0;
         let token = serve_token(&a, &db)?;
         let listener = tokio::net::TcpListener::bind(addr)
             .await
@@ -295,8 +299,22 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             _ = tokio::signal::ctrl_c() => "interrupted",
         };
         if reason == "complete" {
-            // Let workers learn that the campaign is complete before the server goes away.
-            tokio::time::sleep(Duration::from_secs(3)).await;
+            // Let the workers learn that the campaign is complete before the server goes away: wait
+            // until every worker seen in the last lease period has been told, at most --linger.
+            let t0 = Instant::now();
+            let lease_ms = (policy_lease_s * 1000.0) as i64;
+            while t0.elapsed() < Duration::from_secs_f64(a.linger_s) {
+                let told = running
+                    .shared
+                    .farm
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .workers_told(store::now_ms(), lease_ms);
+                if told {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
         }
         let broken_msg = running.shared.broken.borrow().clone();
         running.stop().await?;
@@ -420,7 +438,7 @@ async fn status_json(pool: &SqlitePool) -> Result<serde_json::Value> {
         })
         .collect();
     Ok(serde_json::json!({
-        "campaign": name, "hash": hash,
+        "campaign": name, "hash": hash, "complete": open == 0,
         "jobs": {"waiting": get("waiting"), "ready": get("ready"), "leased": get("leased"),
                  "done": get("done"), "skipped": get("skipped"), "failed": get("failed")},
         "results_per_s_last_minute": rate,
@@ -443,28 +461,31 @@ fn print_status(db: &Path, s: &serde_json::Value) {
         j["done"], j["leased"], j["ready"], j["waiting"], j["skipped"], j["failed"]
     );
     let rate = s["results_per_s_last_minute"].as_f64().unwrap_or(0.0);
-    match s["eta_s"].as_f64() {
-        Some(eta) => println!(
-            "  rate: {rate:.2} results/s over the last minute; ETA ≤ {:.0} s",
-            eta
-        ),
-        None => println!("  rate: no results in the last minute"),
+    if s["complete"] == true {
+        println!("  complete");
+    } else {
+        match s["eta_s"].as_f64() {
+            Some(eta) => println!(
+                "  rate: {rate:.2} results/s over the last minute; ETA ≤ {eta:.0} s (counting rungs a ladder may skip)"
+            ),
+            None => println!("  rate: no results in the last minute"),
+        }
     }
     println!(
-        "  scenario                                    records decided   jobs done  open  failed"
+        "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}",
+        "β (°)", "lane", "U3s", "vehicle", "records decided", "jobs done", "open", "failed"
     );
     for sc in s["scenarios"].as_array().into_iter().flatten() {
         println!(
-            "  β {:>6} lane {:>2} U3s {:>6} {:<14} {:>5}/{:<5}       {:>8} {:>5} {:>7}",
-            sc["beta_deg"],
-            sc["lane"],
-            sc["u3s_m_s"],
+            "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}",
+            sc["beta_deg"].to_string(),
+            sc["lane"].to_string(),
+            sc["u3s_m_s"].to_string(),
             sc["vehicle"].as_str().unwrap_or(""),
-            sc["records_decided"],
-            sc["records"],
-            sc["jobs_done"],
-            sc["jobs_open"],
-            sc["jobs_failed"]
+            format!("{}/{}", sc["records_decided"], sc["records"]),
+            sc["jobs_done"].to_string(),
+            sc["jobs_open"].to_string(),
+            sc["jobs_failed"].to_string()
         );
     }
     let workers = s["workers"].as_array().cloned().unwrap_or_default();
@@ -870,6 +891,7 @@ pub fn bench_worker(coordinator: String, token: String, batch: usize) -> Result<
             name: "bench".into(),
             mode: wvbi_worker::Mode::BenchNoOp,
             lease_batch: batch,
+            give_up_after: Some(Duration::from_secs(30)),
         };
         wvbi_worker::run(cfg, rx)
             .await

@@ -92,6 +92,10 @@ enum Command {
         /// Allow a non-loopback address without TLS (the token and results travel in clear text).
         #[arg(long)]
         insecure: bool,
+        /// Once the campaign is complete, keep serving until every recently seen worker has been
+        /// told, at most this long, s.
+        #[arg(long, default_value_t = 30.0)]
+        linger: f64,
     },
     /// Where a campaign stands: jobs by state, per-scenario progress, workers, rate and ETA.
     Status {
@@ -333,8 +337,16 @@ fn main() {
                 .unwrap_or_else(|_| "warn".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     if let Err(e) = run(Cli::parse()) {
+        // A closed pipe (`wvbi results | head`) is not an error.
+        if e.chain().any(|c| {
+            c.downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+        }) {
+            return;
+        }
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
@@ -554,6 +566,7 @@ fn run(cli: Cli) -> Result<()> {
             tls_cert,
             tls_key,
             insecure,
+            linger,
         } => farm_cmd::serve(farm_cmd::ServeArgs {
             file,
             listen,
@@ -563,6 +576,7 @@ fn run(cli: Cli) -> Result<()> {
             tls_cert,
             tls_key,
             insecure,
+            linger_s: linger.max(0.0),
         }),
         Command::Status { db, watch, json } => farm_cmd::status(db, watch, json),
         Command::Results {

@@ -30,6 +30,8 @@ use crate::store::{
 pub struct WorkerInfo {
     pub name: String,
     pub last_seen: Millis,
+    /// The worker was told the campaign is complete.
+    pub told_complete: bool,
 }
 
 /// The campaign state behind the lock.
@@ -277,6 +279,15 @@ impl Farm {
     }
 }
 
+impl Farm {
+    /// Whether every worker seen within `recent_ms` has been told that the campaign is complete.
+    pub fn workers_told(&self, now: Millis, recent_ms: Millis) -> bool {
+        self.workers
+            .values()
+            .all(|w| w.told_complete || now - w.last_seen > recent_ms)
+    }
+}
+
 /// The service state shared by every request.
 pub struct Shared {
     pub farm: Mutex<Farm>,
@@ -411,6 +422,7 @@ impl wvbi_proto::Coordinator for Service {
                 WorkerInfo {
                     name: name.clone(),
                     last_seen: now_ms(),
+                    told_complete: false,
                 },
             );
             let w = WriteSet {
@@ -469,6 +481,11 @@ impl wvbi_proto::Coordinator for Service {
                 .map(|l| f.job_message(l.job, l.attempt))
                 .collect();
             let complete = jobs.is_empty() && f.sched.finished();
+            if complete {
+                if let Some(w) = f.workers.get_mut(&r.worker_id) {
+                    w.told_complete = true;
+                }
+            }
             let resp = pb::LeaseResponse {
                 lease_deadline_unix_ms: leases.first().map_or(0, |l| l.deadline),
                 retry_after_ms: if jobs.is_empty() && !complete { 250 } else { 0 },

@@ -131,14 +131,26 @@ fn run_completes_resumes_extends_and_refuses_changes() {
     let dir = tmp.path();
     let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(3));
     let c = campaign.to_str().expect("utf-8 path");
-    let out = run_in(dir, &["run", c, "--db", "a.sqlite", "--workers", "2", "--quiet"]);
+    let out = run_in(
+        dir,
+        &["run", c, "--db", "a.sqlite", "--workers", "2", "--quiet"],
+    );
     ok(&out);
     let st = status(dir, "a.sqlite");
     let j = &st["jobs"];
-    assert_eq!(j["waiting"].as_i64().unwrap() + j["ready"].as_i64().unwrap() + j["leased"].as_i64().unwrap(), 0);
+    assert_eq!(
+        j["waiting"].as_i64().unwrap()
+            + j["ready"].as_i64().unwrap()
+            + j["leased"].as_i64().unwrap(),
+        0
+    );
     assert_eq!(j["failed"], 0);
     let n_done = j["done"].as_i64().unwrap();
-    assert_eq!(n_done + j["skipped"].as_i64().unwrap(), 2 * 3 * 7, "every job is done or skipped");
+    assert_eq!(
+        n_done + j["skipped"].as_i64().unwrap(),
+        2 * 3 * 7,
+        "every job is done or skipped"
+    );
     let csv = ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"]));
     let rows = physics_rows(&csv);
     assert_eq!(rows.len() as i64, n_done, "results lists every result once");
@@ -184,22 +196,43 @@ fn run_completes_resumes_extends_and_refuses_changes() {
     let out = run_in(dir, &["run", c, "--db", "a.sqlite", "--quiet"]);
     ok(&out);
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing left to run"));
-    assert_eq!(ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"])), csv);
+    assert_eq!(
+        ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"])),
+        csv
+    );
 
     // Replay a stored job with its time histories: the same numbers, bit for bit.
-    let first_job = csv.lines().nth(1).unwrap().split(',').next().unwrap().to_string();
+    let first_job = csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .to_string();
     let out = ok(&run_in(
         dir,
-        &["simulate", "--db", "a.sqlite", "--job", &first_job, "--out", "h.csv"],
+        &[
+            "simulate", "--db", "a.sqlite", "--job", &first_job, "--out", "h.csv",
+        ],
     ));
-    assert!(out.contains("identical to the stored result, bit for bit"), "{out}");
+    assert!(
+        out.contains("identical to the stored result, bit for bit"),
+        "{out}"
+    );
     let hist = std::fs::read_to_string(dir.join("h.csv")).expect("history");
     assert!(hist.lines().next().unwrap().starts_with("t,"));
     assert!(hist.lines().count() > 100);
 
     // A consistent copy, also of a live database.
-    ok(&run_in(dir, &["backup", "--db", "a.sqlite", "--out", "b.sqlite"]));
-    assert_eq!(ok(&run_in(dir, &["results", "--db", "b.sqlite", "--csv"])), csv);
+    ok(&run_in(
+        dir,
+        &["backup", "--db", "a.sqlite", "--out", "b.sqlite"],
+    ));
+    assert_eq!(
+        ok(&run_in(dir, &["results", "--db", "b.sqlite", "--csv"])),
+        csv
+    );
 
     // Adding records extends the campaign and keeps every result.
     tiny_campaign(dir, "tiny", &tiny_matrix(4));
@@ -226,7 +259,10 @@ fn run_completes_resumes_extends_and_refuses_changes() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("seed: 20260101 → 7"), "{err}");
     assert!(err.contains("matrix.gusts_m_s: 28.16 removed"), "{err}");
-    assert_eq!(ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"])), before);
+    assert_eq!(
+        ok(&run_in(dir, &["results", "--db", "a.sqlite", "--csv"])),
+        before
+    );
 }
 
 #[test]
@@ -236,9 +272,18 @@ fn kill9_of_a_worker_and_of_the_coordinator_loses_and_repeats_nothing() {
     let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(8));
     let c = campaign.to_str().unwrap();
     // The reference: one uninterrupted local run.
-    ok(&run_in(dir, &["run", c, "--db", "ref.sqlite", "--workers", "2", "--quiet"]));
-    let reference = physics_rows(&ok(&run_in(dir, &["results", "--db", "ref.sqlite", "--csv"])));
-    let ref_vc = ok(&run_in(dir, &["results", "--db", "ref.sqlite", "--vc", "--csv"]));
+    ok(&run_in(
+        dir,
+        &["run", c, "--db", "ref.sqlite", "--workers", "2", "--quiet"],
+    ));
+    let reference = physics_rows(&ok(&run_in(
+        dir,
+        &["results", "--db", "ref.sqlite", "--csv"],
+    )));
+    let ref_vc = ok(&run_in(
+        dir,
+        &["results", "--db", "ref.sqlite", "--vc", "--csv"],
+    ));
     assert!(reference.len() >= 30, "{} results", reference.len());
 
     let token = "e2e-secret-token";
@@ -271,10 +316,17 @@ fn kill9_of_a_worker_and_of_the_coordinator_loses_and_repeats_nothing() {
     let got = physics_rows(&csv);
     assert_eq!(got.len(), reference.len(), "none missing, none extra");
     for (k, v) in &reference {
-        assert_eq!(got.get(k), Some(v), "job {k}: identical η to the uninterrupted run");
+        assert_eq!(
+            got.get(k),
+            Some(v),
+            "job {k}: identical η to the uninterrupted run"
+        );
     }
     assert_eq!(
-        ok(&run_in(dir, &["results", "--db", "farm.sqlite", "--vc", "--csv"])),
+        ok(&run_in(
+            dir,
+            &["results", "--db", "farm.sqlite", "--vc", "--csv"]
+        )),
         ref_vc
     );
     let st = status(dir, "farm.sqlite");
@@ -287,17 +339,62 @@ fn a_wrong_token_is_refused_and_leases_nothing() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path();
     let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(2));
-    let mut s = serve(dir, &campaign, "t.sqlite", "127.0.0.1:0", "right-token");
-    let mut w = worker(dir, &s.addr, "wrong-token");
+    // Without --token, serve generates one into <db>.token (owner-only) on first start.
+    let mut child = Command::new(wvbi())
+        .arg("serve")
+        .arg(&campaign)
+        .args(["--listen", "127.0.0.1:0", "--db", "t.sqlite"])
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("serve starts");
+    let mut addr = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut addr)
+        .unwrap();
+    let addr = addr.trim().to_string();
+    let token_file = dir.join("t.sqlite.token");
+    let meta = std::fs::metadata(&token_file).expect("token file generated");
+    use std::os::unix::fs::PermissionsExt;
+    assert_eq!(meta.permissions().mode() & 0o777, 0o600);
+    let token = std::fs::read_to_string(&token_file).unwrap();
+    assert_eq!(token.trim().len(), 64);
+
+    let mut w = worker(dir, &addr, "wrong-token");
     let code = wait_exit(&mut w, 30);
-    assert_eq!(code.code(), Some(3), "a rejected token ends the worker with status 3");
+    assert_eq!(
+        code.code(),
+        Some(3),
+        "a rejected token ends the worker with status 3"
+    );
     let st = status(dir, "t.sqlite");
     assert_eq!(st["jobs"]["leased"], 0);
     assert_eq!(st["jobs"]["done"], 0);
     assert_eq!(st["workers"].as_array().unwrap().len(), 0, "{st}");
-    // SIGTERM stops the coordinator cleanly.
+
+    // The right token, from the file, completes the campaign; serve then exits by itself.
+    let mut w = Command::new(wvbi_worker())
+        .args(["--coordinator", &format!("http://{addr}"), "--token-file"])
+        .arg(&token_file)
+        .args(["--threads", "2"])
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_exit(&mut w, 120).success());
+    assert!(wait_exit(&mut child, 60).success());
+    assert_eq!(status(dir, "t.sqlite")["complete"], true);
+
+    // SIGTERM stops a coordinator cleanly (here one on a complete campaign, started again).
+    let mut s = serve(dir, &campaign, "t.sqlite", "127.0.0.1:0", token.trim());
     let pid = s.child.id().to_string();
-    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
     assert!(wait_exit(&mut s.child, 30).success());
 }
 
@@ -321,17 +418,31 @@ fn a_malformed_campaign_is_refused_and_writes_nothing() {
         assert!(err.contains("vehicle9"), "{err}");
         assert!(!dir.join("x.sqlite").exists(), "nothing written");
     }
-    let bad = tiny_campaign(dir, "bad2", &tiny_matrix(2).replace("records = 2", "records = -1"));
+    let bad = tiny_campaign(
+        dir,
+        "bad2",
+        &tiny_matrix(2).replace("records = 2", "records = -1"),
+    );
     let out = run_in(dir, &["run", bad.to_str().unwrap(), "--db", "y.sqlite"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("bad2.toml") && err.contains("records"), "{err}");
+    assert!(
+        err.contains("bad2.toml") && err.contains("records"),
+        "{err}"
+    );
     assert!(!dir.join("y.sqlite").exists());
     // A non-loopback address needs TLS or --insecure.
     let good = tiny_campaign(dir, "good", &tiny_matrix(1));
     let out = run_in(
         dir,
-        &["serve", good.to_str().unwrap(), "--listen", "0.0.0.0:0", "--db", "z.sqlite"],
+        &[
+            "serve",
+            good.to_str().unwrap(),
+            "--listen",
+            "0.0.0.0:0",
+            "--db",
+            "z.sqlite",
+        ],
     );
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--insecure"));

@@ -47,6 +47,8 @@ pub struct Config {
     pub mode: Mode,
     /// Jobs leased per request; 0: twice the thread count.
     pub lease_batch: usize,
+    /// Give up when the coordinator has been unreachable this long (`None`: never).
+    pub give_up_after: Option<Duration>,
 }
 
 /// Why the worker stopped.
@@ -63,6 +65,8 @@ pub enum Exit {
 pub enum Fatal {
     /// The coordinator refused the token.
     Unauthenticated(String),
+    /// The coordinator stayed unreachable for the configured time.
+    Unreachable(String),
     /// Anything else that cannot be retried (bad URL or CA, the campaign cannot be built, ...).
     Other(String),
 }
@@ -71,6 +75,7 @@ impl std::fmt::Display for Fatal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Fatal::Unauthenticated(m) => write!(f, "the coordinator refused the token: {m}"),
+            Fatal::Unreachable(m) => write!(f, "the coordinator is unreachable: {m}"),
             Fatal::Other(m) => write!(f, "{m}"),
         }
     }
@@ -136,6 +141,21 @@ enum CallError {
     Fatal(Fatal),
     Unknown,
     Retry(Status),
+}
+
+/// A status with the transport error behind it (connection refused, TLS handshake, DNS...).
+fn cause(s: &Status) -> String {
+    let mut out = s.message().to_string();
+    let mut src = std::error::Error::source(s);
+    while let Some(e) = src {
+        let m = e.to_string();
+        if !out.contains(&m) {
+            out.push_str(": ");
+            out.push_str(&m);
+        }
+        src = e.source();
+    }
+    out
 }
 
 fn classify(s: Status) -> CallError {
@@ -336,6 +356,8 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
     let mut pending_results: Vec<pb::JobResult> = Vec::new();
     let mut pending_failures: Vec<pb::JobFailure> = Vec::new();
     let mut cancelled: std::collections::HashSet<u64> = Default::default();
+    // Since when the coordinator has been unreachable.
+    let mut down_since: Option<Instant> = None;
 
     'register: loop {
         if *stop.borrow() && in_flight.is_empty() {
@@ -357,14 +379,33 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
         let reg = match reg {
             Ok(r) => {
                 failures = 0;
+                down_since = None;
                 r.into_inner()
             }
             Err(s) => match classify(s) {
                 CallError::Fatal(f) => return Err(f),
-                CallError::Unknown | CallError::Retry(_) => {
+                CallError::Unknown => {
                     failures += 1;
+                    tokio::time::sleep(backoff(failures)).await;
+                    continue 'register;
+                }
+                CallError::Retry(s) => {
+                    failures += 1;
+                    if let (Some(limit), Some(since)) = (cfg.give_up_after, down_since) {
+                        if since.elapsed() >= limit {
+                            return Err(Fatal::Unreachable(format!(
+                                "{} for {:.0} s: {}",
+                                cfg.coordinator,
+                                since.elapsed().as_secs_f64(),
+                                cause(&s)
+                            )));
+                        }
+                    }
+                    down_since.get_or_insert_with(Instant::now);
                     tracing::warn!(
-                        "coordinator unavailable; retrying in {:?}",
+                        "coordinator {} unavailable ({}); retrying in {:?}",
+                        cfg.coordinator,
+                        cause(&s),
                         backoff(failures)
                     );
                     tokio::select! {
@@ -507,8 +548,13 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                         CallError::Unknown => continue 'register,
                         CallError::Retry(s) => {
                             failures += 1;
-                            tracing::warn!("lease failed ({}); retrying", s.message());
+                            tracing::warn!("lease failed ({}); retrying", cause(&s));
                             next_lease = Instant::now() + backoff(failures);
+                            if failures > 3 {
+                                // Down for a while: register again (a restarted coordinator does not
+                                // know this worker), which also applies --give-up-after.
+                                continue 'register;
+                            }
                         }
                     },
                 }
@@ -575,8 +621,11 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                         CallError::Unknown => continue 'register,
                         CallError::Retry(s) => {
                             failures += 1;
-                            tracing::warn!("report failed ({}); retrying", s.message());
+                            tracing::warn!("report failed ({}); retrying", cause(&s));
                             tokio::time::sleep(backoff(failures)).await;
+                            if failures > 3 {
+                                continue 'register;
+                            }
                         }
                     },
                 }

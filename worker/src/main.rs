@@ -5,8 +5,9 @@
 //! ```
 //!
 //! Exit status: 0 when the campaign is complete or after SIGTERM/SIGINT (jobs not started are handed
-//! back, running ones finish and are reported); 3 when the coordinator refuses the token; 1 on any other
-//! error that retrying cannot fix. A coordinator that is down is retried with capped backoff.
+//! back, running ones finish and are reported); 3 when the coordinator refuses the token; 4 when the
+//! coordinator stayed unreachable for `--give-up-after` seconds; 1 on any other error that retrying
+//! cannot fix. A coordinator that is down is retried with capped backoff.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -42,6 +43,9 @@ struct Args {
     /// Name shown in `wvbi status`; default: host name and process id.
     #[arg(long)]
     name: Option<String>,
+    /// Exit (status 4) when the coordinator has been unreachable this long, s (default: keep trying).
+    #[arg(long)]
+    give_up_after: Option<f64>,
 }
 
 fn main() -> ExitCode {
@@ -51,6 +55,7 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| "wvbi_worker=info".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let a = Args::parse();
     let token = match wvbi_worker::read_token(a.token.as_deref(), a.token_file.as_deref()) {
@@ -89,6 +94,7 @@ fn main() -> ExitCode {
             .unwrap_or_else(|| format!("{host}-{}", std::process::id())),
         mode: Mode::Solver,
         lease_batch: 0,
+        give_up_after: a.give_up_after.map(std::time::Duration::from_secs_f64),
     };
     let rt = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -136,6 +142,10 @@ fn main() -> ExitCode {
             Err(Fatal::Unauthenticated(m)) => {
                 eprintln!("error: the coordinator refused the token: {m}");
                 ExitCode::from(3)
+            }
+            Err(e @ Fatal::Unreachable(_)) => {
+                eprintln!("error: {e}");
+                ExitCode::from(4)
             }
             Err(e) => {
                 eprintln!("error: {e}");

@@ -1,0 +1,400 @@
+//! The coordinator's gRPC service on loopback, driven by a hand-written client: authentication, the
+//! lease, report, heartbeat and release rules, parked failures with `wvbi failed` / `wvbi retry
+//! --failed`, health, assets, and what survives a restart.
+
+use std::time::Duration;
+
+use sqlx::Row;
+use wvbi_coordinator::service;
+use wvbi_core::CampaignSources;
+use wvbi_proto::tonic::transport::Channel;
+use wvbi_proto::tonic::{Code, Request};
+use wvbi_proto::v1 as pb;
+use wvbi_proto::CoordinatorClient;
+
+const TOKEN: &str = "test-token";
+
+/// The paper campaign with a small matrix: Lane 4 at 110°, one gust, vehicle 1, three speeds, two
+/// records; one-second leases, three attempts.
+fn sources() -> CampaignSources {
+    let mut src = CampaignSources::embedded_paper();
+    let head = src
+        .campaign_text
+        .split("[matrix]")
+        .next()
+        .unwrap()
+        .to_string();
+    src.campaign_text = format!(
+        "{head}[matrix]\ncases = [{{ lane = 4, beta_deg = [110] }}]\ngusts_m_s = [28.16]\n\
+         vehicles = [\"vehicle1\"]\nspeeds = {{ from = 20, to = 40, step = 10, unit = \"mph\" }}\n\
+         records = 2\n\n[policy]\nstop_at_first_accident = true\nlease_s = 1\nmax_attempts = 3\n"
+    );
+    src
+}
+
+fn req<T>(msg: T, token: &str) -> Request<T> {
+    let mut r = Request::new(msg);
+    r.metadata_mut()
+        .insert("authorization", format!("Bearer {token}").parse().unwrap());
+    r
+}
+
+fn result(job: &pb::Job, eta_g: f64) -> pb::JobResult {
+    let m = Some(pb::Maximum {
+        value: eta_g,
+        time_s: 1.5,
+        x_m: 100.0,
+    });
+    pb::JobResult {
+        job_id: job.job_id,
+        attempt: job.attempt,
+        eta_o: m,
+        eta_s: m,
+        eta_y: m,
+        eta_g: m,
+        governing_mode: 2,
+        wall_time_ms: 5,
+        solver_version: "test".into(),
+        steps: 10,
+    }
+}
+
+async fn register(c: &mut CoordinatorClient<Channel>) -> u64 {
+    c.register(req(
+        pb::RegisterRequest {
+            worker_name: "t".into(),
+            threads: 1,
+            ..Default::default()
+        },
+        TOKEN,
+    ))
+    .await
+    .unwrap()
+    .into_inner()
+    .worker_id
+}
+
+async fn lease(c: &mut CoordinatorClient<Channel>, worker: u64, n: u32) -> Vec<pb::Job> {
+    c.lease_jobs(req(
+        pb::LeaseRequest {
+            worker_id: worker,
+            max_jobs: n,
+            held_wind_records: vec![],
+        },
+        TOKEN,
+    ))
+    .await
+    .unwrap()
+    .into_inner()
+    .jobs
+}
+
+async fn report(
+    c: &mut CoordinatorClient<Channel>,
+    worker: u64,
+    results: Vec<pb::JobResult>,
+    failures: Vec<pb::JobFailure>,
+) -> pb::ReportResponse {
+    c.report_results(req(
+        pb::ReportRequest {
+            worker_id: worker,
+            results,
+            failures,
+        },
+        TOKEN,
+    ))
+    .await
+    .unwrap()
+    .into_inner()
+}
+
+async fn start(db: &std::path::Path) -> service::Running {
+    let (pool, _, loaded, policy) = service::prepare(db, &sources()).await.unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    service::start(db, pool, loaded, policy, TOKEN.into(), listener, None)
+        .await
+        .unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn protocol_rules_failures_and_restart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = tmp.path().join("s.sqlite");
+    let running = start(&db).await;
+    let url = format!("http://{}", running.addr);
+    let mut c = CoordinatorClient::connect(url.clone()).await.unwrap();
+
+    // No token, or a wrong one: refused before anything happens.
+    let e = c
+        .register(Request::new(pb::RegisterRequest::default()))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::Unauthenticated);
+    let e = c
+        .register(req(pb::RegisterRequest::default(), "nope"))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::Unauthenticated);
+    // An unknown worker must register.
+    let e = c
+        .lease_jobs(req(
+            pb::LeaseRequest {
+                worker_id: 99,
+                ..Default::default()
+            },
+            TOKEN,
+        ))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+
+    let w1 = register(&mut c).await;
+    let w2 = register(&mut c).await;
+    assert_ne!(w1, w2);
+    // The lowest rung of each of the two ladders is ready; the rest wait for a safe result.
+    let jobs = lease(&mut c, w1, 10).await;
+    assert_eq!(jobs.len(), 2);
+    assert!(jobs.iter().all(|j| j.attempt == 1 && j.speed_kmh < 33.0));
+    assert_eq!(jobs[0].speed_m_s, 20.0 * 0.447_04);
+    let (a, b) = (&jobs[0], &jobs[1]);
+
+    // A result is stored once however often it is reported.
+    let r = report(&mut c, w1, vec![result(a, 0.4)], vec![]).await;
+    assert_eq!((r.accepted, r.duplicates), (1, 0));
+    let r = report(&mut c, w1, vec![result(a, 0.4)], vec![]).await;
+    assert_eq!((r.accepted, r.duplicates), (0, 1));
+    // Malformed results and unknown jobs are rejected.
+    let mut bad = result(b, f64::NAN);
+    bad.eta_g = Some(pb::Maximum {
+        value: f64::NAN,
+        time_s: 0.0,
+        x_m: 0.0,
+    });
+    let mut unknown = result(b, 0.1);
+    unknown.job_id = 9999;
+    let r = report(&mut c, w1, vec![bad, unknown], vec![]).await;
+    assert_eq!(r.rejected_job_ids, vec![b.job_id, 9999]);
+
+    // A non-retryable failure parks the job with its error.
+    let r = report(
+        &mut c,
+        w1,
+        vec![],
+        vec![pb::JobFailure {
+            job_id: b.job_id,
+            attempt: b.attempt,
+            error: "solver diverged (test)".into(),
+            retryable: false,
+        }],
+    )
+    .await;
+    assert_eq!(r.accepted, 1);
+
+    // The safe result released the next rung of a's ladder.
+    let next = lease(&mut c, w1, 10).await;
+    assert_eq!(next.len(), 1);
+    assert!(next[0].speed_kmh > 40.0 && next[0].record == a.record);
+    // Heartbeat: a finished job and another worker's job are cancelled; its own lease is extended.
+    let hb = c
+        .heartbeat(req(
+            pb::HeartbeatRequest {
+                worker_id: w2,
+                job_ids: vec![next[0].job_id, a.job_id],
+            },
+            TOKEN,
+        ))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(hb.cancelled_job_ids, vec![next[0].job_id, a.job_id]);
+    // A release makes the job ready again at once; the next lease is a new attempt.
+    let rel = c
+        .release_jobs(req(
+            pb::ReleaseRequest {
+                worker_id: w1,
+                job_ids: vec![next[0].job_id],
+            },
+            TOKEN,
+        ))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(rel.released, 1);
+    let again = lease(&mut c, w2, 10).await;
+    assert_eq!((again[0].job_id, again[0].attempt), (next[0].job_id, 2));
+    // The lease expires after one second and goes to another worker; the late report of the first is
+    // accepted (no result yet) and the second one's is a duplicate.
+    tokio::time::sleep(Duration::from_millis(1700)).await;
+    let third = lease(&mut c, w1, 10).await;
+    assert_eq!((third[0].job_id, third[0].attempt), (next[0].job_id, 3));
+    let r = report(&mut c, w2, vec![result(&again[0], 0.9)], vec![]).await;
+    assert_eq!(r.accepted, 1);
+    let r = report(&mut c, w1, vec![result(&third[0], 0.9)], vec![]).await;
+    assert_eq!(r.duplicates, 1);
+
+    // Assets by content hash.
+    let e = c
+        .fetch_asset(req(
+            pb::FetchAssetRequest {
+                content_hash: "xyz".into(),
+            },
+            TOKEN,
+        ))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    let hash = sources().content_hash();
+    let asset = c
+        .fetch_asset(req(
+            pb::FetchAssetRequest {
+                content_hash: hash.clone(),
+            },
+            TOKEN,
+        ))
+        .await
+        .unwrap()
+        .into_inner();
+    let back = CampaignSources::from_bundle(std::str::from_utf8(&asset.data).unwrap()).unwrap();
+    assert_eq!(back.content_hash(), hash);
+
+    // grpc.health.v1 answers for the service (no token needed).
+    let mut health = tonic_health::pb::health_client::HealthClient::new(
+        Channel::from_shared(url.clone())
+            .unwrap()
+            .connect()
+            .await
+            .unwrap(),
+    );
+    let h = health
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: wvbi_proto::SERVICE_NAME.into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        h.status(),
+        tonic_health::pb::health_check_response::ServingStatus::Serving
+    );
+
+    // `wvbi failed` lists the parked job with its error; `wvbi retry --failed` hands the request to
+    // the running coordinator, which puts it back in the queue.
+    let wvbi = env!("CARGO_BIN_EXE_wvbi");
+    let out = std::process::Command::new(wvbi)
+        .args(["failed", "--db"])
+        .arg(&db)
+        .args(["--csv"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.lines().count() == 2 && text.contains("solver diverged (test)"),
+        "{text}"
+    );
+    assert!(text.contains(&format!("\n{},", b.job_id)), "{text}");
+    let out = std::process::Command::new(wvbi)
+        .args(["retry", "--failed", "--db"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("put them back: 1 jobs"), "{text}");
+    let back = lease(&mut c, w1, 10).await;
+    assert!(back.iter().any(|j| j.job_id == b.job_id), "{back:?}");
+
+    // Everything acknowledged survives a restart; the leases of the old run are void.
+    running.stop().await.unwrap();
+    let running = start(&db).await;
+    let pool = wvbi_coordinator::store::open(&db, false).await.unwrap();
+    let n: i64 = sqlx::query_scalar("SELECT count(*) FROM results")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(n, 2);
+    let row =
+        sqlx::query("SELECT eta_g, eta_g_t_s, governing, worker_id FROM results WHERE job_id = ?")
+            .bind(a.job_id as i64)
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+    assert_eq!(row.get::<f64, _>(0), 0.4);
+    assert_eq!(row.get::<f64, _>(1), 1.5);
+    assert_eq!(row.get::<String, _>(2), "yawing");
+    assert_eq!(row.get::<i64, _>(3), w1 as i64);
+    let leased: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'leased'")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(leased, 0, "void leases were persisted as ready at start-up");
+    let mut c = CoordinatorClient::connect(format!("http://{}", running.addr))
+        .await
+        .unwrap();
+    let w3 = register(&mut c).await;
+    assert!(w3 > w2, "worker ids are never reused");
+    let jobs = lease(&mut c, w3, 10).await;
+    assert!(jobs.iter().any(|j| j.job_id == b.job_id));
+    running.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tls_serves_a_worker_that_trusts_the_ca_and_refuses_plain_text() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = tmp.path().join("tls.sqlite");
+    let cert = rcgen::generate_simple_self_signed(vec!["127.0.0.1".to_string()]).unwrap();
+    let cert_pem = cert.cert.pem();
+    let tls = service::Tls {
+        cert_pem: cert_pem.clone().into_bytes(),
+        key_pem: cert.key_pair.serialize_pem().into_bytes(),
+    };
+    let (pool, _, loaded, policy) = service::prepare(&db, &sources()).await.unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let running = service::start(
+        &db,
+        pool.clone(),
+        loaded,
+        policy,
+        TOKEN.into(),
+        listener,
+        Some(tls),
+    )
+    .await
+    .unwrap();
+    let port = running.addr.port();
+    // Plain text against a TLS server fails.
+    let plain = CoordinatorClient::connect(format!("http://127.0.0.1:{port}")).await;
+    if let Ok(mut c) = plain {
+        assert!(c
+            .register(req(pb::RegisterRequest::default(), TOKEN))
+            .await
+            .is_err());
+    }
+    // A worker that trusts the certificate completes the campaign over TLS (no-op results).
+    let cfg = wvbi_worker::Config {
+        coordinator: format!("https://127.0.0.1:{port}"),
+        token: TOKEN.into(),
+        ca_pem: Some(cert_pem.into_bytes()),
+        threads: 1,
+        cache_mb: 0,
+        name: "tls".into(),
+        mode: wvbi_worker::Mode::BenchNoOp,
+        lease_batch: 4,
+        give_up_after: Some(Duration::from_secs(10)),
+    };
+    let (_stop, rx) = tokio::sync::watch::channel(false);
+    let (exit, stats) = tokio::time::timeout(Duration::from_secs(60), wvbi_worker::run(cfg, rx))
+        .await
+        .expect("the worker finishes")
+        .expect("no fatal error");
+    assert_eq!(exit, wvbi_worker::Exit::Complete);
+    // Two ladders of three rungs, all safe (η = 0.5): six results, V_c censored at the top speed.
+    assert_eq!(stats.results, 6);
+    let vc: Vec<(f64, bool)> = sqlx::query_as("SELECT vc_kmh, censored FROM critical_speeds")
+        .fetch_all(&pool)
+        .await
+        .unwrap();
+    assert_eq!(vc.len(), 2);
+    assert!(vc
+        .iter()
+        .all(|(v, c)| *c && (*v - 40.0 * 0.447_04 * 3.6).abs() < 1e-12));
+    running.stop().await.unwrap();
+}
