@@ -121,12 +121,14 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
         let mut broken = running.shared.broken.subscribe();
         let mut tick = tokio::time::interval(Duration::from_millis(200));
         let mut interrupted = false;
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
         loop {
             tokio::select! {
                 _ = tick.tick() => {}
                 _ = finished.wait_for(|v| *v) => {}
                 _ = broken.changed() => {}
                 _ = tokio::signal::ctrl_c() => { interrupted = true; }
+                _ = term.recv() => { interrupted = true; }
             }
             let c = counts(&running);
             let total = c[0] + c[1] + c[2] + c[3] + c[5];
@@ -370,7 +372,7 @@ pub fn status(db: Option<PathBuf>, watch: bool, json: bool) -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string(&s)?);
             } else {
-                print_status(&db, &s);
+                print_status(&db, &s)?;
             }
             let open = s["jobs"]["waiting"].as_i64().unwrap_or(0)
                 + s["jobs"]["ready"].as_i64().unwrap_or(0)
@@ -449,34 +451,53 @@ async fn status_json(pool: &SqlitePool) -> Result<serde_json::Value> {
     }))
 }
 
-fn print_status(db: &Path, s: &serde_json::Value) {
+fn print_status(db: &Path, s: &serde_json::Value) -> Result<()> {
+    let mut o = String::new();
+    macro_rules! p {
+        ($($t:tt)*) => {{
+            o.push_str(&format!($($t)*));
+            o.push('\n');
+        }};
+    }
     let j = &s["jobs"];
-    println!(
+    p!(
         "{} ({})",
         s["campaign"].as_str().unwrap_or(""),
         db.display()
     );
-    println!(
+    p!(
         "  jobs: {} done, {} leased, {} ready, {} waiting, {} skipped, {} failed",
-        j["done"], j["leased"], j["ready"], j["waiting"], j["skipped"], j["failed"]
+        j["done"],
+        j["leased"],
+        j["ready"],
+        j["waiting"],
+        j["skipped"],
+        j["failed"]
     );
     let rate = s["results_per_s_last_minute"].as_f64().unwrap_or(0.0);
     if s["complete"] == true {
-        println!("  complete");
+        p!("  complete");
     } else {
         match s["eta_s"].as_f64() {
-            Some(eta) => println!(
+            Some(eta) => p!(
                 "  rate: {rate:.2} results/s over the last minute; ETA ≤ {eta:.0} s (counting rungs a ladder may skip)"
             ),
-            None => println!("  rate: no results in the last minute"),
+            None => p!("  rate: no results in the last minute"),
         }
     }
-    println!(
+    p!(
         "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}",
-        "β (°)", "lane", "U3s", "vehicle", "records decided", "jobs done", "open", "failed"
+        "β (°)",
+        "lane",
+        "U3s",
+        "vehicle",
+        "records decided",
+        "jobs done",
+        "open",
+        "failed"
     );
     for sc in s["scenarios"].as_array().into_iter().flatten() {
-        println!(
+        p!(
             "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}",
             sc["beta_deg"].to_string(),
             sc["lane"].to_string(),
@@ -489,9 +510,9 @@ fn print_status(db: &Path, s: &serde_json::Value) {
         );
     }
     let workers = s["workers"].as_array().cloned().unwrap_or_default();
-    println!("  workers: {}", workers.len());
+    p!("  workers: {}", workers.len());
     for w in workers {
-        println!(
+        p!(
             "    #{} {} on {} ({} threads, {}): {} results, last seen {:.0} s ago",
             w["id"],
             w["name"].as_str().unwrap_or(""),
@@ -502,6 +523,8 @@ fn print_status(db: &Path, s: &serde_json::Value) {
             w["last_seen_s_ago"].as_f64().unwrap_or(0.0)
         );
     }
+    std::io::stdout().lock().write_all(o.as_bytes())?;
+    Ok(())
 }
 
 /// Filters of `results`.

@@ -816,7 +816,17 @@ pub async fn start(
             }
         }
     });
-    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    // Accepted connections get TCP_NODELAY (the builder's setting applies only to listeners it binds
+    // itself): without it, Nagle's algorithm and delayed ACKs add ~20-40 ms to every small response.
+    let incoming = futures_util::StreamExt::map(
+        tokio_stream::wrappers::TcpListenerStream::new(listener),
+        |conn| {
+            if let Ok(c) = &conn {
+                let _ = c.set_nodelay(true);
+            }
+            conn
+        },
+    );
     let server = tokio::spawn(async move {
         router
             .serve_with_incoming_shutdown(incoming, async move {
