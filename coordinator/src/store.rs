@@ -212,6 +212,30 @@ pub fn compare(old: &CampaignSources, new: &CampaignSources) -> Result<Vec<Strin
     let take = |v: &mut toml::Value, k: &str| v.as_table_mut().and_then(|t| t.remove(k));
     let (ma, mb) = (take(&mut a, "matrix"), take(&mut b, "matrix"));
     let (pa, pb) = (take(&mut a, "policy"), take(&mut b, "policy"));
+    // Vehicles may be added; a stored one must stay exactly as it was.
+    let (va, vb) = (take(&mut a, "vehicles"), take(&mut b, "vehicles"));
+    let named = |v: &Option<toml::Value>| -> BTreeMap<String, toml::Value> {
+        v.as_ref()
+            .and_then(|v| v.as_array())
+            .into_iter()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.get("name")?.as_str()?.to_string();
+                Some((name, e.clone()))
+            })
+            .collect()
+    };
+    let (na, nb) = (named(&va), named(&vb));
+    let mut added = Vec::new();
+    for (name, entry) in &na {
+        match nb.get(name) {
+            None => refused.push(format!("vehicles: {name} removed")),
+            Some(e) => toml_diff(&format!("vehicles.{name}"), entry, e, &mut refused),
+        }
+    }
+    for name in nb.keys().filter(|n| !na.contains_key(*n)) {
+        added.push(format!("vehicle entry {name}"));
+    }
     toml_diff("", &a, &b, &mut refused);
     let ba = parse_toml("stored bridge", &old.bridge_text)?;
     let bb = parse_toml(&new.bridge_name, &new.bridge_text)?;
@@ -221,13 +245,20 @@ pub fn compare(old: &CampaignSources, new: &CampaignSources) -> Result<Vec<Strin
     let ta: BTreeMap<&String, &String> = old.tables.iter().map(|(n, t)| (n, t)).collect();
     let tb: BTreeMap<&String, &String> = new.tables.iter().map(|(n, t)| (n, t)).collect();
     for (n, t) in &ta {
-        match tb.get(n) {
-            Some(u) if u == t => {}
-            Some(_) => refused.push(format!("file {n}: contents changed")),
-            None => {}
+        let Some(u) = tb.get(n) else { continue };
+        if u == t {
+            continue;
+        }
+        // TOML files are compared by value (comments and layout do not matter), others by text.
+        let same = n.ends_with(".toml")
+            && matches!(
+                (toml::from_str::<toml::Value>(t), toml::from_str::<toml::Value>(u)),
+                (Ok(x), Ok(y)) if x == y
+            );
+        if !same {
+            refused.push(format!("file {n}: contents changed"));
         }
     }
-    let mut added = Vec::new();
     let parse_m = |v: Option<toml::Value>, what: &str| -> Result<Option<MatrixSpec>> {
         v.map(|v| {
             v.try_into::<MatrixSpec>()
@@ -954,4 +985,82 @@ pub async fn backup(pool: &SqlitePool, out: &Path) -> Result<()> {
         .with_context(|| format!("{}: backup failed", out.display()))?;
     std::fs::rename(&tmp, out).with_context(|| format!("{}: cannot write", out.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> CampaignSources {
+        CampaignSources::embedded_paper()
+    }
+
+    #[test]
+    fn same_contents_from_another_directory_hash_alike() {
+        let a = paper();
+        let mut b = paper();
+        b.campaign_name = "/elsewhere/paper.toml".into();
+        b.bridge_name = "/elsewhere/orwell.toml".into();
+        assert_eq!(a.content_hash(), b.content_hash());
+        b.campaign_text.push_str("\n# a comment\n");
+        assert_ne!(a.content_hash(), b.content_hash());
+        // A comment changes the hash but not the campaign: comparing finds nothing to refuse.
+        assert_eq!(compare(&a, &b).unwrap(), Vec::<String>::new());
+    }
+
+    #[test]
+    fn additions_extend_and_other_changes_are_listed() {
+        let old = paper();
+        let mut new = paper();
+        new.campaign_text = new
+            .campaign_text
+            .replace("records = 100", "records = 120")
+            .replace(
+                "gusts_m_s = [16.83, 22.21, 28.16, 34.13, 39.27]",
+                "gusts_m_s = [16.83, 22.21, 28.16, 34.13, 39.27, 45.0]",
+            )
+            .replace(
+                "[matrix]",
+                "[[vehicles]]\nname = \"vehicle3\"\nfile = \"vehicles/vehicle1.toml\"\n\n[matrix]",
+            );
+        let added = compare(&old, &new).unwrap();
+        assert!(
+            added.contains(&"records 100 → 120".to_string()),
+            "{added:?}"
+        );
+        assert!(
+            added.contains(&"gust U_3s = 45 m/s".to_string()),
+            "{added:?}"
+        );
+        assert!(
+            added.contains(&"vehicle entry vehicle3".to_string()),
+            "{added:?}"
+        );
+
+        let mut bad = paper();
+        bad.campaign_text = bad
+            .campaign_text
+            .replace("seed = 20260101", "seed = 1")
+            .replace("records = 100", "records = 50")
+            .replace(
+                "vehicles = [\"vehicle1\", \"vehicle2\"]",
+                "vehicles = [\"vehicle1\"]",
+            );
+        bad.bridge_text = format!("surveyed = 2026\n{}", bad.bridge_text);
+        let err = compare(&old, &bad).unwrap_err().to_string();
+        assert!(err.contains("seed: 20260101 → 1"), "{err}");
+        assert!(err.contains("matrix.records: 100 → 50"), "{err}");
+        assert!(err.contains("matrix.vehicles: vehicle2 removed"), "{err}");
+        assert!(err.contains("bridge file: surveyed: added"), "{err}");
+        // A changed table file is named.
+        let mut t = paper();
+        t.tables[0].1.push_str("\n# changed\n");
+        let mut t2 = t.clone();
+        t2.tables[0].1 = t2.tables[0].1.replace("# changed", "mass_kg_extra = 1");
+        let err = compare(&t, &t2).unwrap_err().to_string();
+        assert!(
+            err.contains(&format!("file {}: contents changed", t.tables[0].0)),
+            "{err}"
+        );
+    }
 }

@@ -277,6 +277,34 @@ async fn protocol_rules_failures_and_restart() {
         tonic_health::pb::health_check_response::ServingStatus::Serving
     );
 
+    // Server reflection lists the service.
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
+    let mut refl = ServerReflectionClient::new(
+        Channel::from_shared(url.clone())
+            .unwrap()
+            .connect()
+            .await
+            .unwrap(),
+    );
+    let list = tonic_reflection::pb::v1::ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let mut replies = refl
+        .server_reflection_info(tokio_stream::iter(vec![list]))
+        .await
+        .unwrap()
+        .into_inner();
+    match replies.message().await.unwrap().unwrap().message_response {
+        Some(MessageResponse::ListServicesResponse(l)) => assert!(
+            l.service.iter().any(|s| s.name == wvbi_proto::SERVICE_NAME),
+            "{l:?}"
+        ),
+        other => panic!("unexpected reflection reply {other:?}"),
+    }
+
     // `wvbi failed` lists the parked job with its error; `wvbi retry --failed` hands the request to
     // the running coordinator, which puts it back in the queue.
     let wvbi = env!("CARGO_BIN_EXE_wvbi");
@@ -334,6 +362,15 @@ async fn protocol_rules_failures_and_restart() {
     let jobs = lease(&mut c, w3, 10).await;
     assert!(jobs.iter().any(|j| j.job_id == b.job_id));
     running.stop().await.unwrap();
+
+    // A database whose applied migration differs from this build's is refused.
+    sqlx::query("UPDATE _sqlx_migrations SET checksum = x'00'")
+        .execute(&pool)
+        .await
+        .unwrap();
+    pool.close().await;
+    let err = wvbi_coordinator::store::open(&db, false).await.unwrap_err();
+    assert!(format!("{err:#}").contains("migrations"), "{err:#}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -192,6 +192,24 @@ fn run_completes_resumes_extends_and_refuses_changes() {
             .all(|r| r["speed_kmh"].as_f64().unwrap() <= first_accident));
     }
 
+    // Filters pick one scenario.
+    let lane4 = ok(&run_in(
+        dir,
+        &[
+            "results", "--db", "a.sqlite", "--beta", "110", "--lane", "4", "--gust", "28.16",
+            "--csv",
+        ],
+    ));
+    let n4 = lane4.lines().count() - 1;
+    assert!(n4 > 0 && n4 < rows.len());
+    assert!(
+        lane4
+            .lines()
+            .skip(1)
+            .all(|l| l.contains(",110.0,4,28.16,vehicle1,")),
+        "{lane4}"
+    );
+
     // Again: nothing is redone and nothing changes.
     let out = run_in(dir, &["run", c, "--db", "a.sqlite", "--quiet"]);
     ok(&out);
@@ -373,16 +391,36 @@ fn a_wrong_token_is_refused_and_leases_nothing() {
     assert_eq!(st["jobs"]["done"], 0);
     assert_eq!(st["workers"].as_array().unwrap().len(), 0, "{st}");
 
-    // The right token, from the file, completes the campaign; serve then exits by itself.
-    let mut w = Command::new(wvbi_worker())
-        .args(["--coordinator", &format!("http://{addr}"), "--token-file"])
-        .arg(&token_file)
-        .args(["--threads", "2"])
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    // The right token, from the file. SIGTERM: the worker hands back what it has not started and
+    // finishes the rest, so nothing stays leased until the lease would expire (20 s here).
+    let start = || {
+        Command::new(wvbi_worker())
+            .args(["--coordinator", &format!("http://{addr}"), "--token-file"])
+            .arg(&token_file)
+            .args(["--threads", "2"])
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut w = start();
+    wait_for("a first result", 120, || done(dir, "t.sqlite") >= 1);
+    let pid = w.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    assert!(
+        wait_exit(&mut w, 30).success(),
+        "SIGTERM ends the worker cleanly"
+    );
+    let st = status(dir, "t.sqlite");
+    assert_eq!(st["jobs"]["leased"], 0, "{st}");
+    assert_eq!(st["complete"], false);
+    // Another worker completes the campaign; serve then exits by itself.
+    let mut w = start();
     assert!(wait_exit(&mut w, 120).success());
     assert!(wait_exit(&mut child, 60).success());
     assert_eq!(status(dir, "t.sqlite")["complete"], true);
