@@ -331,15 +331,26 @@ enum BenchCommand {
 }
 
 fn main() {
+    let cli = Cli::parse();
+    // `serve` logs workers coming and going; the other commands only warnings (and `run` a progress bar).
+    let default_filter = if matches!(cli.command, Command::Serve { .. }) {
+        "warn,wvbi_coordinator=info"
+    } else {
+        "warn"
+    };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("WVBI_LOG")
-                .unwrap_or_else(|_| "warn".into()),
+                .or_else(|_| tracing_subscriber::EnvFilter::try_from_default_env())
+                .unwrap_or_else(|_| default_filter.into()),
         )
         .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_ansi(
+            std::io::IsTerminal::is_terminal(&std::io::stderr())
+                && std::env::var_os("NO_COLOR").is_none(),
+        )
         .init();
-    if let Err(e) = run(Cli::parse()) {
+    if let Err(e) = run(cli) {
         // A closed pipe (`wvbi results | head`) is not an error.
         if e.chain().any(|c| {
             c.downcast_ref::<std::io::Error>()
