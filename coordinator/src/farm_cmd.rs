@@ -175,6 +175,8 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
             c.get("failed").copied().unwrap_or(0),
         );
         summary(&pool, &db).await?;
+        // Closing the last connection checkpoints the write-ahead log into the database file.
+        pool.close().await;
         Ok(())
     })
 }
@@ -326,6 +328,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             c.get("done").copied().unwrap_or(0),
             c.get("failed").copied().unwrap_or(0)
         );
+        pool.close().await;
         if let Some(e) = broken_msg {
             bail!("the store failed: {e}; run again to resume from what was committed");
         }

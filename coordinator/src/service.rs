@@ -696,6 +696,7 @@ pub struct Running {
     pub server: tokio::task::JoinHandle<Result<()>>,
     shutdown: watch::Sender<bool>,
     writer_task: tokio::task::JoinHandle<()>,
+    _lock: Option<std::fs::File>,
 }
 
 impl Running {
@@ -717,9 +718,11 @@ pub async fn prepare(
     // Validate everything before the database file is created, so a bad campaign writes nothing.
     let campaign = src.build()?;
     store::expand(&campaign)?;
+    let lock = store::lock(db)?;
     let pool = store::open(db, true).await?;
     let applied = store::apply_campaign(&pool, src, &campaign).await?;
-    let loaded = store::load(&pool).await?;
+    let mut loaded = store::load(&pool).await?;
+    loaded.lock = Some(lock);
     let p = &campaign.spec.policy;
     let policy = Policy {
         stop_at_first_accident: p.stop_at_first_accident,
@@ -739,6 +742,8 @@ pub async fn start(
     listener: tokio::net::TcpListener,
     tls: Option<Tls>,
 ) -> Result<Running> {
+    let mut loaded = loaded;
+    let lock = loaded.lock.take();
     let conn = store::writer_connection(db).await?;
     let (writer, writer_task) = Writer::start(conn);
     let hash = loaded.hash.clone();
@@ -841,5 +846,6 @@ pub async fn start(
         server,
         shutdown: shutdown_tx,
         writer_task,
+        _lock: lock,
     })
 }

@@ -82,6 +82,28 @@ pub async fn open(path: &Path, create: bool) -> Result<SqlitePool> {
     Ok(pool)
 }
 
+/// Takes the coordinator's exclusive lock on a database: an OS lock on `<db>.lock`, released when the
+/// process ends however it ends, so that two coordinators never serve the same campaign at once.
+pub fn lock(db: &Path) -> Result<std::fs::File> {
+    let path = PathBuf::from(format!("{}.lock", db.display()));
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("{}: cannot open", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "{}: another coordinator (`wvbi run` or `wvbi serve`) is running on this database",
+            db.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("{}: cannot lock", path.display()))
+        }
+    }
+}
+
 /// Opens a second connection for the writer.
 pub async fn writer_connection(path: &Path) -> Result<SqliteConnection> {
     SqliteConnection::connect_with(&options(path, false, 1024))
@@ -497,6 +519,8 @@ pub struct Loaded {
     /// Jobs whose state matters for a restart.
     pub known: Vec<KnownJob>,
     pub max_worker_id: u64,
+    /// The coordinator's exclusive lock on the database (see [`lock`]), held while it serves.
+    pub lock: Option<std::fs::File>,
 }
 
 /// The stored job states, as small codes.
@@ -642,6 +666,7 @@ pub async fn load(pool: &SqlitePool) -> Result<Loaded> {
         critical,
         known,
         max_worker_id: max_worker_id as u64,
+        lock: None,
     })
 }
 

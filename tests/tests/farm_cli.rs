@@ -379,6 +379,20 @@ fn a_wrong_token_is_refused_and_leases_nothing() {
     let token = std::fs::read_to_string(&token_file).unwrap();
     assert_eq!(token.trim().len(), 64);
 
+    // A second coordinator on the same database is refused while this one runs.
+    let out = run_in(
+        dir,
+        &[
+            "run",
+            campaign.to_str().unwrap(),
+            "--db",
+            "t.sqlite",
+            "--quiet",
+        ],
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("another coordinator"));
+
     let mut w = worker(dir, &addr, "wrong-token");
     let code = wait_exit(&mut w, 30);
     assert_eq!(
