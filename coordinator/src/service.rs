@@ -164,12 +164,12 @@ impl Farm {
 
     /// The state changes since the last call, as store writes.
     pub fn drain(&mut self, w: &mut WriteSet) {
-        let (jobs, chains) = self.sched.drain_changes();
-        let mut seen = HashSet::new();
-        for k in jobs.into_iter().rev() {
-            if !seen.insert(k) {
-                continue;
-            }
+        let (mut jobs, chains) = self.sched.drain_changes();
+        // A job's current state is what is written, so each job once is enough.
+        jobs.sort_unstable();
+        jobs.dedup();
+        w.jobs.reserve(jobs.len());
+        for k in jobs {
             let id = self.job_id(k);
             let u = match self.sched.state(k) {
                 Some(JobState::Waiting) | None => JobUpdate {
@@ -227,7 +227,6 @@ impl Farm {
             };
             w.jobs.push(u);
         }
-        w.jobs.reverse();
         for chain in chains {
             let sp = &self.loaded.speeds;
             let value = self.sched.critical_speed(chain).map(|c| match c {

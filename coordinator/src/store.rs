@@ -15,7 +15,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use futures_util::TryStreamExt;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Connection, QueryBuilder, Row, SqliteConnection, SqlitePool};
+use sqlx::{ConnectOptions, Connection, QueryBuilder, Row, SqliteConnection, SqlitePool};
 use tokio::sync::{mpsc, oneshot};
 use wvbi_core::config::matrix::MatrixSpec;
 use wvbi_core::config::{Campaign, CampaignSources};
@@ -58,6 +58,10 @@ fn options(path: &Path, create: bool, cache_kib: u32) -> SqliteConnectOptions {
         .busy_timeout(Duration::from_secs(30))
         .foreign_keys(true)
         .pragma("cache_size", format!("-{cache_kib}"))
+        // Checkpoint the WAL every ~16 MiB rather than 4 MiB: job rows updated twice (leased, then
+        // done) between checkpoints are copied into the database once.
+        .pragma("wal_autocheckpoint", "4000")
+        .log_statements(log::LevelFilter::Off)
 }
 
 /// Opens a store, applying the migrations. `create`: make the file if it does not exist.
@@ -797,7 +801,7 @@ async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Resul
     }
     // Job updates go in groups that share everything but the id (a lease batch shares its owner,
     // deadline and usually its attempt; every result of a report is `done`): one statement per group,
-    // with the ids as a JSON array of integers.
+    // with the ids as a JSON array of integers joined by rowid.
     let mut groups: HashMap<UpdateShape, Vec<u64>> = HashMap::new();
     for u in &w.jobs {
         groups
@@ -817,7 +821,7 @@ async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Resul
         sqlx::query(
             "UPDATE jobs SET state = ?1, attempts = coalesce(?2, attempts), lease_owner = ?3, \
              lease_deadline_ms = ?4, last_error = coalesce(?5, last_error), updated_ms = ?6 \
-             WHERE id IN (SELECT value FROM json_each(?7))",
+             FROM json_each(?7) AS u WHERE jobs.id = u.value",
         )
         .bind(state)
         .bind(attempts.map(|a| a as i64))
