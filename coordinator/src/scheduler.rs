@@ -380,8 +380,9 @@ impl Scheduler {
         out
     }
 
-    /// Extends the leases a worker still holds; returns the new deadline and the jobs of `jobs` it no
-    /// longer holds (expired and leased again, finished, or never its own).
+    /// Extends the leases a worker still holds, and leases it the jobs it names that are ready (it is
+    /// running them already); returns the new deadline and the jobs of `jobs` it must drop (finished,
+    /// leased to another worker, parked, or never released).
     pub fn heartbeat(
         &mut self,
         worker: u64,
@@ -400,13 +401,28 @@ impl Scheduler {
                 }) if *w == worker => Some(std::mem::replace(d, deadline)),
                 _ => None,
             };
-            match old {
-                Some(d) => {
+            match (old, self.job(*j)) {
+                (Some(d), _) => {
                     self.deadlines.remove(&(d, *j));
                     self.deadlines.insert((deadline, *j));
                     self.changed_jobs.push(*j);
                 }
-                None => cancelled.push(*j),
+                // A ready job the worker is still running (its lease expired, or was voided by a
+                // restart of the coordinator): it adopts it rather than throwing the work away.
+                (None, Some(&JobState::Ready { attempts })) => {
+                    let (sc, r) = self.chains[j.chain as usize];
+                    self.pop_ready(&(r, sc, j.speed, j.chain));
+                    self.set(
+                        *j,
+                        JobState::Leased {
+                            worker,
+                            attempt: attempts + 1,
+                            deadline,
+                        },
+                    );
+                    self.deadlines.insert((deadline, *j));
+                }
+                _ => cancelled.push(*j),
             }
         }
         (deadline, cancelled)
@@ -924,5 +940,33 @@ mod tests {
         assert!(l2.iter().all(|x| x.attempt == 2));
         assert_eq!(s.expire(10_000), 2);
         assert_eq!(s.counts()[1], 2, "two attempts of three: still ready");
+    }
+
+    #[test]
+    fn a_heartbeat_adopts_a_ready_job_its_worker_is_still_running() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 2);
+        let l = s.lease(7, 0, 2, &none());
+        assert_eq!(s.expire(1000), 2);
+        // Worker 8 takes one of them; worker 7, still running both, keeps only the other.
+        let taken = s.lease(8, 1000, 1, &none());
+        assert_eq!(taken.len(), 1);
+        let (deadline, cancelled) = s.heartbeat(7, 1100, &[l[0].job, l[1].job]);
+        assert_eq!(deadline, 2100);
+        assert_eq!(cancelled, vec![taken[0].job]);
+        let kept = if taken[0].job == l[0].job {
+            l[1].job
+        } else {
+            l[0].job
+        };
+        assert_eq!(
+            s.state(kept),
+            Some(&JobState::Leased {
+                worker: 7,
+                attempt: 2,
+                deadline: 2100
+            })
+        );
+        assert_eq!(s.counts(), [0, 0, 2, 0, 0, 0]);
+        assert!(s.lease(9, 1100, 5, &none()).is_empty());
     }
 }
