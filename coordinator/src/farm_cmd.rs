@@ -102,7 +102,9 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
             lease_batch: 0,
             give_up_after: None,
         };
-        let worker = tokio::spawn(wvbi_worker::run(cfg, stop_rx));
+        let mut worker = tokio::spawn(wvbi_worker::run(cfg, stop_rx));
+        // The worker's outcome, when it ended before the campaign did (a fatal error).
+        let mut worker_ended = None;
         let t0 = Instant::now();
         let done0 = c0[3] + c0[5];
         let bar = if quiet {
@@ -129,6 +131,18 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
                 _ = broken.changed() => {}
                 _ = tokio::signal::ctrl_c() => { interrupted = true; }
                 _ = term.recv() => { interrupted = true; }
+                w = &mut worker, if worker_ended.is_none() => { worker_ended = Some(w); }
+            }
+            if worker_ended.is_some() && !*finished.borrow() {
+                bar.abandon();
+                running.stop().await?;
+                match worker_ended {
+                    Some(Ok(Err(e))) => bail!("the local worker stopped: {e}; run again to resume"),
+                    Some(Err(e)) => bail!("the local worker panicked: {e}; run again to resume"),
+                    _ => bail!(
+                        "the local worker stopped before the campaign was complete; run again to resume"
+                    ),
+                }
             }
             let c = counts(&running);
             let total = c[0] + c[1] + c[2] + c[3] + c[5];
@@ -154,7 +168,10 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
         } else {
             bar.finish();
         }
-        let w = tokio::time::timeout(Duration::from_secs(120), worker).await;
+        let w = match worker_ended {
+            Some(w) => Ok(w),
+            None => tokio::time::timeout(Duration::from_secs(120), worker).await,
+        };
         running.stop().await?;
         match w {
             Ok(Ok(Ok(_))) => {}

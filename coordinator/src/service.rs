@@ -717,6 +717,8 @@ pub async fn prepare(
     // Validate everything before the database file is created, so a bad campaign writes nothing.
     let campaign = src.build()?;
     store::expand(&campaign)?;
+    // The modal model too (workers build it from the same files), so a bad one is refused here.
+    wvbi_core::job::campaign_modal_model(&campaign).map_err(anyhow::Error::msg)?;
     let lock = store::lock(db)?;
     let pool = store::open(db, true).await?;
     let applied = store::apply_campaign(&pool, src, &campaign).await?;

@@ -483,6 +483,25 @@ fn a_malformed_campaign_is_refused_and_writes_nothing() {
         "{err}"
     );
     assert!(!dir.join("y.sqlite").exists());
+    // A modal model the workers could not build is refused up front too.
+    std::fs::write(dir.join("bad.json"), "{\"format\": \"nope\"}").unwrap();
+    let m = tiny_campaign(dir, "badmodal", &tiny_matrix(1));
+    let text = std::fs::read_to_string(&m).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("# modal_model"))
+        .expect("the example names the modal_model setting")
+        .to_string();
+    let bad_json = dir.join("bad.json");
+    std::fs::write(
+        &m,
+        text.replace(&line, &format!("modal_model = \"{}\"", bad_json.display())),
+    )
+    .unwrap();
+    let out = run_in(dir, &["run", m.to_str().unwrap(), "--db", "m.sqlite"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bad.json"));
+    assert!(!dir.join("m.sqlite").exists());
     // A non-loopback address needs TLS or --insecure.
     let good = tiny_campaign(dir, "good", &tiny_matrix(1));
     let out = run_in(
