@@ -1005,22 +1005,12 @@ pub fn bench_farm(jobs: u64, workers: usize, batch: usize, json: bool) -> Result
     let exe = std::env::current_exe()?;
     rt.block_on(async move {
         let t_setup = Instant::now();
-        let rss = |what: &str| {
-            if std::env::var_os("WVBI_BENCH_RSS").is_some() {
-                let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-                let l: Vec<&str> = s.lines().filter(|l| l.starts_with("VmRSS") || l.starts_with("RssAnon") || l.starts_with("RssFile")).collect();
-                eprintln!("{what}: {l:?} peak {:.1}", peak_rss_mb());
-            }
-        };
-        rss("start");
         let (pool, _, loaded, policy) = service::prepare(&db, &src).await?;
-        rss("prepared");
         let total = loaded.jobs.len() as u64;
         let token = random_token();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let running = service::start(&db, pool.clone(), loaded, policy, token.clone(), listener, None).await?;
         let setup_s = t_setup.elapsed().as_secs_f64();
-        rss("started");
         let url = format!("http://{}", running.addr);
         let cpu0 = cpu_seconds();
         let t0 = Instant::now();
@@ -1051,7 +1041,6 @@ pub fn bench_farm(jobs: u64, workers: usize, batch: usize, json: bool) -> Result
             .await?;
         let wall = t0.elapsed().as_secs_f64();
         let cpu = cpu_seconds() - cpu0;
-        rss("finished");
         for mut c in children {
             let _ = tokio::time::timeout(Duration::from_secs(10), c.wait()).await;
         }

@@ -133,8 +133,8 @@ pub struct Scheduler {
     restored_attempts: HashMap<JobKey, u32>,
 }
 
-/// Index of a state in [`Scheduler::counts`].
-fn state_index(s: &JobState) -> usize {
+/// Index of a state in [`Scheduler::counts`] (and in the store's state list).
+pub fn state_index(s: &JobState) -> usize {
     match s {
         JobState::Waiting => 0,
         JobState::Ready { .. } => 1,

@@ -20,7 +20,7 @@ use wvbi_core::seeds::milli;
 use wvbi_proto::tonic::{self, Request, Response, Status};
 use wvbi_proto::v1 as pb;
 
-use crate::scheduler::{CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
+use crate::scheduler::{state_index, CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
 use crate::store::{
     self, now_ms, CriticalRow, JobUpdate, Loaded, ResultRow, StoredMax, WorkerRow, WriteSet, Writer,
 };
@@ -99,16 +99,7 @@ impl Farm {
                 .copied()
                 .unwrap_or(u8::MAX)
         };
-        let code = |st: Option<&JobState>| -> u8 {
-            match st {
-                Some(JobState::Waiting) | None => 0,
-                Some(JobState::Ready { .. }) => 1,
-                Some(JobState::Leased { .. }) => 2,
-                Some(JobState::Done { .. }) => 3,
-                Some(JobState::Skipped) => 4,
-                Some(JobState::Failed { .. }) => 5,
-            }
-        };
+        let code = |st: Option<&JobState>| st.map_or(0, |st| state_index(st) as u8);
         {
             let (jobs, chains_changed) = sched.drain_changes();
             let keep: HashSet<JobKey> = jobs
@@ -171,59 +162,27 @@ impl Farm {
         w.jobs.reserve(jobs.len());
         for k in jobs {
             let id = self.job_id(k);
-            let u = match self.sched.state(k) {
-                Some(JobState::Waiting) | None => JobUpdate {
-                    id,
-                    state: "waiting",
-                    attempts: None,
-                    owner: None,
-                    deadline_ms: None,
-                    error: None,
-                },
-                Some(JobState::Ready { attempts }) => JobUpdate {
-                    id,
-                    state: "ready",
-                    attempts: Some(*attempts),
-                    owner: None,
-                    deadline_ms: None,
-                    error: None,
-                },
+            let (attempts, owner, deadline_ms, error) = match self.sched.state(k) {
+                Some(JobState::Ready { attempts }) => (Some(*attempts), None, None, None),
                 Some(JobState::Leased {
                     worker,
                     attempt,
                     deadline,
-                }) => JobUpdate {
-                    id,
-                    state: "leased",
-                    attempts: Some(*attempt),
-                    owner: Some(*worker),
-                    deadline_ms: Some(*deadline),
-                    error: None,
-                },
-                Some(JobState::Done { .. }) => JobUpdate {
-                    id,
-                    state: "done",
-                    attempts: None,
-                    owner: None,
-                    deadline_ms: None,
-                    error: None,
-                },
-                Some(JobState::Skipped) => JobUpdate {
-                    id,
-                    state: "skipped",
-                    attempts: None,
-                    owner: None,
-                    deadline_ms: None,
-                    error: None,
-                },
-                Some(JobState::Failed { attempts, error }) => JobUpdate {
-                    id,
-                    state: "failed",
-                    attempts: Some(*attempts),
-                    owner: None,
-                    deadline_ms: None,
-                    error: Some(error.clone()),
-                },
+                }) => (Some(*attempt), Some(*worker), Some(*deadline), None),
+                Some(JobState::Failed { attempts, error }) => {
+                    (Some(*attempts), None, None, Some(error.clone()))
+                }
+                // Waiting, done, skipped: the stored attempt count stays.
+                _ => (None, None, None, None),
+            };
+            let state = self.sched.state(k).map_or(0, state_index);
+            let u = JobUpdate {
+                id,
+                state: store::STATES[state],
+                attempts,
+                owner,
+                deadline_ms,
+                error,
             };
             w.jobs.push(u);
         }

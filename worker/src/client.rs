@@ -298,7 +298,8 @@ fn noop_result(job: &pb::Job) -> pb::JobResult {
     }
 }
 
-fn hostname() -> String {
+/// The host name as the kernel reports it.
+pub fn hostname() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|s| s.trim().to_string())
         .unwrap_or_else(|_| "unknown".into())

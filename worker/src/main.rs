@@ -84,9 +84,7 @@ fn main() -> ExitCode {
             .map(|n| n.get())
             .unwrap_or(1)
     });
-    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .map(|s| s.trim().to_string())
-        .unwrap_or_else(|_| "worker".into());
+    let host = wvbi_worker::client::hostname();
     let cfg = Config {
         coordinator: a.coordinator,
         token,

@@ -13,27 +13,30 @@ pub fn root() -> PathBuf {
         .to_path_buf()
 }
 
+/// Builds binary `bin` of package `package` with the profile of this test and returns its path.
+fn build(package: &str, bin: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>")
+        .to_path_buf();
+    let release = profile_dir.file_name().is_some_and(|n| n == "release");
+    let mut cmd = Command::new(env!("CARGO"));
+    cmd.args(["build", "-q", "-p", package, "--bin", bin])
+        .current_dir(root());
+    if release {
+        cmd.arg("--release");
+    }
+    let status = cmd.status().expect("cargo runs");
+    assert!(status.success(), "building {bin} failed");
+    profile_dir.join(bin)
+}
+
 /// Path of the `wvbi` binary of the same profile as this test, built on first use.
 pub fn wvbi() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test executable path");
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("target/<profile>")
-            .to_path_buf();
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-q", "-p", "wvbi-coordinator", "--bin", "wvbi"])
-            .current_dir(root());
-        if release {
-            cmd.arg("--release");
-        }
-        let status = cmd.status().expect("cargo runs");
-        assert!(status.success(), "building wvbi failed");
-        profile_dir.join("wvbi")
-    })
+    BIN.get_or_init(|| build("wvbi-coordinator", "wvbi"))
 }
 
 pub fn run(args: &[&str]) -> std::process::Output {
@@ -47,19 +50,7 @@ pub fn run(args: &[&str]) -> std::process::Output {
 /// Path of the `wvbi-worker` binary of the same profile as this test, built on first use.
 pub fn wvbi_worker() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        let dir = wvbi().parent().expect("profile dir").to_path_buf();
-        let release = dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-q", "-p", "wvbi-worker", "--bin", "wvbi-worker"])
-            .current_dir(root());
-        if release {
-            cmd.arg("--release");
-        }
-        let status = cmd.status().expect("cargo runs");
-        assert!(status.success(), "building wvbi-worker failed");
-        dir.join("wvbi-worker")
-    })
+    BIN.get_or_init(|| build("wvbi-worker", "wvbi-worker"))
 }
 
 /// Runs `wvbi` in `dir`.
