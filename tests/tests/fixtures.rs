@@ -1,0 +1,182 @@
+//! Results pinned bit for bit: reshapings of the code must reproduce them exactly; a physics change
+//! regenerates them in the same commit and says why (docs/contributing.md).
+//!
+//! `tests/fixtures/` holds, from the build before the restructure:
+//! - `quick-results.csv`, `quick-vc.csv`: `wvbi run examples/quick.toml` then `wvbi results --csv` and
+//!   `wvbi results --vc --csv`;
+//! - `paper-summary.json`: `wvbi simulate --campaign examples/paper.toml --beta 110 --lane 4 --gust 28.16
+//!   --vehicle vehicle1 --speed-mph 50 --record 0 --summary-json S.json`.
+//!
+//! Compared: every physics column (η values with their t, x and mode, V_c, steps, seeds); not the
+//! attempt, worker or wall time. The CI test runs the quick campaign on its first records only (a
+//! campaign's records are a prefix of a larger one's: seeds depend on values, not positions) and
+//! matches rows by their key; `cargo test --release -p wvbi-tests --test fixtures -- --ignored` runs the
+//! whole campaign.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Columns that are not physics: they depend on which worker ran a job and when.
+const NOT_PHYSICS: [&str; 4] = ["job_id", "attempt", "worker_id", "wall_time_ms"];
+
+/// Rows of a CSV keyed by `key` columns, each with the remaining physics columns.
+fn keyed(csv: &str, key: &[&str]) -> BTreeMap<String, BTreeMap<String, String>> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("a header line").split(',').collect();
+    for k in key {
+        assert!(header.contains(k), "column {k} missing from {header:?}");
+    }
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), header.len(), "row `{l}`");
+            let get = |c: &str| cells[header.iter().position(|h| *h == c).unwrap_or(0)];
+            let k = key.iter().map(|c| get(c)).collect::<Vec<_>>().join("|");
+            let v = header
+                .iter()
+                .zip(&cells)
+                .filter(|(h, _)| !NOT_PHYSICS.contains(h) && !key.contains(h))
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect();
+            (k, v)
+        })
+        .collect()
+}
+
+const RESULT_KEY: [&str; 7] = [
+    "beta_deg",
+    "lane",
+    "u3s_m_s",
+    "vehicle",
+    "record",
+    "speed",
+    "speed_unit",
+];
+const VC_KEY: [&str; 5] = ["beta_deg", "lane", "u3s_m_s", "vehicle", "record"];
+
+fn fixture(name: &str) -> String {
+    std::fs::read_to_string(common::root().join("tests/fixtures").join(name))
+        .unwrap_or_else(|e| panic!("tests/fixtures/{name}: {e}"))
+}
+
+fn ok(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs `examples/quick.toml` with `records` records (all of them when `None`) and checks every row
+/// against the fixtures; with all records, also that no row is missing.
+fn quick_campaign_matches(dir: &Path, records: Option<u64>) {
+    let ex = common::root().join("examples");
+    let mut text = std::fs::read_to_string(ex.join("quick.toml")).expect("examples/quick.toml");
+    text = text
+        .replace(
+            "bridge = \"orwell.toml\"",
+            &format!("bridge = \"{}\"", ex.join("orwell.toml").display()),
+        )
+        .replace(
+            "file = \"vehicles/",
+            &format!("file = \"{}/vehicles/", ex.display()),
+        )
+        .replace("\"aero/", &format!("\"{}/aero/", ex.display()));
+    if let Some(r) = records {
+        let (head, tail) = text.split_once("\nrecords = ").expect("matrix.records");
+        let rest = tail.split_once('\n').map_or("", |x| x.1);
+        text = format!("{head}\nrecords = {r}\n{rest}");
+    }
+    let campaign = dir.join("quick.toml");
+    std::fs::write(&campaign, text).expect("write campaign");
+    let db = dir.join("quick.wvbi.sqlite");
+    let db_s = db.to_str().expect("utf-8 path");
+    ok(&common::run_in(
+        dir,
+        &[
+            "run",
+            campaign.to_str().expect("utf-8 path"),
+            "--db",
+            db_s,
+            "--quiet",
+        ],
+    ));
+    for (args, name, key) in [
+        (
+            vec!["results", "--db", db_s, "--csv"],
+            "quick-results.csv",
+            &RESULT_KEY[..],
+        ),
+        (
+            vec!["results", "--db", db_s, "--vc", "--csv"],
+            "quick-vc.csv",
+            &VC_KEY[..],
+        ),
+    ] {
+        let got = keyed(&ok(&common::run_in(dir, &args)), key);
+        let want = keyed(&fixture(name), key);
+        assert!(!got.is_empty(), "{name}: no rows");
+        for (k, row) in &got {
+            let Some(w) = want.get(k) else {
+                panic!("{name}: row {k} is not in the fixture")
+            };
+            assert_eq!(row, w, "{name}: row {k} differs from the fixture");
+        }
+        if records.is_none() {
+            assert_eq!(got.len(), want.len(), "{name}: row count");
+        }
+    }
+}
+
+#[test]
+fn quick_campaign_reproduces_the_fixtures_on_its_first_records() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    quick_campaign_matches(dir.path(), Some(2));
+}
+
+#[test]
+#[ignore = "the whole quick campaign (about a minute on two cores); run with --ignored"]
+fn quick_campaign_reproduces_the_fixtures() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    quick_campaign_matches(dir.path(), None);
+}
+
+#[test]
+fn paper_case_summary_reproduces_the_fixture() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("S.json");
+    ok(&common::run(&[
+        "simulate",
+        "--campaign",
+        "examples/paper.toml",
+        "--beta",
+        "110",
+        "--lane",
+        "4",
+        "--gust",
+        "28.16",
+        "--vehicle",
+        "vehicle1",
+        "--speed-mph",
+        "50",
+        "--record",
+        "0",
+        "--summary-json",
+        out.to_str().expect("utf-8 path"),
+    ]));
+    let parse = |t: &str| -> serde_json::Value { serde_json::from_str(t).expect("JSON") };
+    let mut got = parse(&std::fs::read_to_string(&out).expect("summary written"));
+    let mut want = parse(&fixture("paper-summary.json"));
+    for v in [&mut got, &mut want] {
+        v.as_object_mut().expect("an object").remove("wall_time_s");
+    }
+    // serde_json prints floats as shortest round-trip decimals, so equal values mean equal bits.
+    assert_eq!(
+        got, want,
+        "the paper case's summary differs from the fixture"
+    );
+}
