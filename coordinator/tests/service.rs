@@ -5,7 +5,10 @@
 use std::time::Duration;
 
 use sqlx::Row;
-use wvbi_coordinator::service;
+use std::sync::Arc;
+
+use wvbi_coordinator::service::{self, CoordinatorBuilder};
+use wvbi_coordinator::store::{CampaignStore, Filter, MemoryStore, SqliteStore};
 use wvbi_core::CampaignSources;
 use wvbi_proto::tonic::transport::Channel;
 use wvbi_proto::tonic::{Code, Request};
@@ -108,19 +111,34 @@ async fn report(
     .into_inner()
 }
 
-async fn start(db: &std::path::Path) -> service::Running {
-    let (pool, _, loaded, policy) = service::prepare(db, &sources()).await.unwrap();
+/// A coordinator on `db` with the test campaign, and its store.
+async fn start_with(
+    db: &std::path::Path,
+    tls: Option<service::Tls>,
+) -> (service::Running, Arc<SqliteStore>) {
+    let src = sources();
+    let campaign = service::validate(&src).unwrap();
+    let store = Arc::new(SqliteStore::open_coordinator(db).await.unwrap());
+    let (_, loaded) = service::prepare(&*store, &src, &campaign).await.unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    service::start(db, pool, loaded, policy, TOKEN.into(), listener, None)
+    let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
+        .token(TOKEN)
+        .tls(tls)
+        .start(listener)
         .await
-        .unwrap()
+        .unwrap();
+    (running, store)
+}
+
+async fn start(db: &std::path::Path) -> (service::Running, Arc<SqliteStore>) {
+    start_with(db, None).await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn protocol_rules_failures_and_restart() {
     let tmp = tempfile::tempdir().unwrap();
     let db = tmp.path().join("s.sqlite");
-    let running = start(&db).await;
+    let (running, store) = start(&db).await;
     let url = format!("http://{}", running.addr);
     let mut c = CoordinatorClient::connect(url.clone()).await.unwrap();
 
@@ -332,17 +350,19 @@ async fn protocol_rules_failures_and_restart() {
 
     // Everything acknowledged survives a restart; the leases of the old run are void.
     running.stop().await.unwrap();
-    let running = start(&db).await;
-    let pool = wvbi_coordinator::store::open(&db, false).await.unwrap();
+    store.close().await;
+    let (running, store) = start(&db).await;
+    let reader = SqliteStore::open_existing(&db).await.unwrap();
+    let pool = reader.pool();
     let n: i64 = sqlx::query_scalar("SELECT count(*) FROM results")
-        .fetch_one(&pool)
+        .fetch_one(pool)
         .await
         .unwrap();
     assert_eq!(n, 2);
     let row =
         sqlx::query("SELECT eta_g, eta_g_t_s, governing, worker_id FROM results WHERE job_id = ?")
             .bind(a.job_id as i64)
-            .fetch_one(&pool)
+            .fetch_one(pool)
             .await
             .unwrap();
     assert_eq!(row.get::<f64, _>(0), 0.4);
@@ -350,7 +370,7 @@ async fn protocol_rules_failures_and_restart() {
     assert_eq!(row.get::<String, _>(2), "yawing");
     assert_eq!(row.get::<i64, _>(3), w1 as i64);
     let leased: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'leased'")
-        .fetch_one(&pool)
+        .fetch_one(pool)
         .await
         .unwrap();
     assert_eq!(leased, 0, "void leases were persisted as ready at start-up");
@@ -365,37 +385,35 @@ async fn protocol_rules_failures_and_restart() {
 
     // A database whose applied migration differs from this build's is refused.
     sqlx::query("UPDATE _sqlx_migrations SET checksum = x'00'")
-        .execute(&pool)
+        .execute(pool)
         .await
         .unwrap();
-    pool.close().await;
-    let err = wvbi_coordinator::store::open(&db, false).await.unwrap_err();
+    store.close().await;
+    reader.close().await;
+    let err = SqliteStore::open_existing(&db).await.err().unwrap();
     assert!(format!("{err:#}").contains("migrations"), "{err:#}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tls_serves_a_worker_that_trusts_the_ca_and_refuses_plain_text() {
-    let tmp = tempfile::tempdir().unwrap();
-    let db = tmp.path().join("tls.sqlite");
     let cert = rcgen::generate_simple_self_signed(vec!["127.0.0.1".to_string()]).unwrap();
     let cert_pem = cert.cert.pem();
     let tls = service::Tls {
         cert_pem: cert_pem.clone().into_bytes(),
         key_pem: cert.key_pair.serialize_pem().into_bytes(),
     };
-    let (pool, _, loaded, policy) = service::prepare(&db, &sources()).await.unwrap();
+    // Over the in-memory store: the service does not depend on which store is behind it.
+    let src = sources();
+    let campaign = service::validate(&src).unwrap();
+    let store = Arc::new(MemoryStore::new());
+    let (_, loaded) = service::prepare(&*store, &src, &campaign).await.unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let running = service::start(
-        &db,
-        pool.clone(),
-        loaded,
-        policy,
-        TOKEN.into(),
-        listener,
-        Some(tls),
-    )
-    .await
-    .unwrap();
+    let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
+        .token(TOKEN)
+        .tls(Some(tls))
+        .start(listener)
+        .await
+        .unwrap();
     let port = running.addr.port();
     // Plain text against a TLS server fails.
     let plain = CoordinatorClient::connect(format!("http://127.0.0.1:{port}")).await;
@@ -425,13 +443,54 @@ async fn tls_serves_a_worker_that_trusts_the_ca_and_refuses_plain_text() {
     assert_eq!(exit, wvbi_worker::Exit::Complete);
     // Two ladders of three rungs, all safe (η = 0.5): six results, V_c censored at the top speed.
     assert_eq!(stats.results, 6);
-    let vc: Vec<(f64, bool)> = sqlx::query_as("SELECT vc_kmh, censored FROM critical_speeds")
-        .fetch_all(&pool)
+    let vc: Vec<(f64, bool)> = store
+        .critical_speeds(&Filter::default())
         .await
-        .unwrap();
+        .unwrap()
+        .iter()
+        .map(|r| (r.value.kmh, r.value.censored))
+        .collect();
     assert_eq!(vc.len(), 2);
     assert!(vc
         .iter()
         .all(|(v, c)| *c && (*v - 40.0 * 0.447_04 * 3.6).abs() < 1e-12));
     running.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replay_that_differs_from_the_stored_result_fails() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = tmp.path().join("replay.sqlite");
+    let (running, store) = start(&db).await;
+    // The no-op worker reports made-up maxima (η = 0.5), which a real replay cannot reproduce.
+    let cfg = wvbi_worker::Config {
+        coordinator: format!("http://{}", running.addr),
+        token: TOKEN.into(),
+        ca_pem: None,
+        threads: 1,
+        cache_mb: 0,
+        name: "noop".into(),
+        mode: wvbi_worker::Mode::BenchNoOp,
+        lease_batch: 4,
+        give_up_after: Some(Duration::from_secs(10)),
+    };
+    let (_stop, rx) = tokio::sync::watch::channel(false);
+    tokio::time::timeout(Duration::from_secs(60), wvbi_worker::run(cfg, rx))
+        .await
+        .expect("the worker finishes")
+        .expect("no fatal error");
+    running.stop().await.unwrap();
+    store.close().await;
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wvbi"))
+        .args(["simulate", "--db"])
+        .arg(&db)
+        .args(["--job", "1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(
+        stderr.contains("DIFFERS from the stored result"),
+        "{stderr}"
+    );
 }

@@ -7,8 +7,8 @@ use anyhow::{bail, Context, Result};
 use wvbi_core::solver::{simulate, Crossing, History, NoForcing, Road, SolverSettings};
 use wvbi_core::vehicle::VehicleFile;
 
-use crate::bridge_cmd::load_modal;
-use crate::npy::{write_atomic, write_json};
+use super::bridge::load_modal;
+use super::npy::{write_atomic, write_json};
 
 /// Options of the validation form (no wind).
 pub struct ValidationArgs {
@@ -132,7 +132,7 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
     let wall = t0.elapsed().as_secs_f64();
     rename_probes(&mut h, &a.probe_names);
     write_history(&a.out, &h)?;
-    println!(
+    outln!(
         "wrote {} ({} steps, {} modes, {} vehicle DOF) in {:.3} s",
         a.out.display(),
         r.steps,
@@ -222,7 +222,7 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
         "speed {} m/s: allowed 0 to 150 m/s",
         a.speed_mps
     );
-    let c = crate::inputs::load_campaign(&a.campaign)?;
+    let c = super::inputs::load_campaign(&a.campaign)?;
     c.bridge.lane(a.lane)?;
     let veh = c.vehicle(&a.vehicle)?;
     let t0 = std::time::Instant::now();
@@ -261,17 +261,19 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
             format!("{:.4} (t = {:.2} s, x = {:.1} m)", m.value, m.time_s, m.x_m)
         })
     };
-    println!(
+    outln!(
         "β = {}°, lane {}, U_3s = {} m/s (U_b = {:.2}, measured U_3s {:.2}), {}, {:.2} km/h, record {}: {} steps, {} modes",
         a.beta, a.lane, a.gust, inputs.u_b, inputs.wind.u3s_measured, a.vehicle, a.speed_mps * 3.6, a.record, r.steps, r.modes
     );
-    println!("  eta_o {}", show(r.eta_o));
-    println!("  eta_s {}", show(r.eta_s));
-    println!("  eta_y {}", show(r.eta_y));
-    println!("  eta_G {}  governed by {:?}", show(r.eta_g), r.governing);
-    println!(
+    outln!("  eta_o {}", show(r.eta_o));
+    outln!("  eta_s {}", show(r.eta_s));
+    outln!("  eta_y {}", show(r.eta_y));
+    outln!("  eta_G {}  governed by {:?}", show(r.eta_g), r.governing);
+    outln!(
         "  modal model {:.2} s, inputs {:.2} s, simulation {:.3} s",
-        t_modal, t_inputs, wall
+        t_modal,
+        t_inputs,
+        wall
     );
     if let Some(p) = &a.summary {
         let mut s = summary(&r, &h, wall);
@@ -279,6 +281,83 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
         s["road_seed"] = serde_json::json!(road.record_seed);
         s["u_3s_measured"] = serde_json::json!(inputs.wind.u3s_measured);
         write_json(p, &s)?;
+    }
+    Ok(())
+}
+
+/// `wvbi simulate --db DB --job ID`: replays a stored job with its time histories and compares the
+/// result with the stored one. A replay that differs is an error (exit status 1): the same job on the
+/// same build and CPU features must give the same bits.
+pub fn replay(
+    db: Option<PathBuf>,
+    job: u64,
+    out: Option<&Path>,
+    summary_json: Option<&Path>,
+) -> Result<()> {
+    use wvbi_coordinator::store::CampaignStore;
+    let db = super::db::find_db(db)?;
+    let j = super::db::runtime()?.block_on(async {
+        let store = super::db::open(&db).await?;
+        let j = store.job_for_replay(job).await;
+        store.close().await;
+        anyhow::Ok(j?)
+    })?;
+    let wj = wvbi_worker::WorkJob {
+        scenario: wvbi_core::job::Scenario {
+            beta_deg: j.scenario.beta_deg,
+            lane: j.scenario.lane,
+            u3s: j.scenario.u3s,
+            vehicle: j.scenario.vehicle.clone(),
+        },
+        record: j.record,
+        speed_m_s: j.speed_m_s,
+        wind_seed: j.wind_seed,
+        road_seed: j.road_seed,
+    };
+    let exec = wvbi_worker::Executor::new(&j.sources, 1 << 30).map_err(anyhow::Error::msg)?;
+    let mut h = History::default();
+    let t0 = std::time::Instant::now();
+    let r = exec
+        .run_with_history(&wj, &[], Some(&mut h))
+        .map_err(|e| anyhow::anyhow!("job {job}: {}", e.message))?;
+    let wall = t0.elapsed().as_secs_f64();
+    if let Some(out) = out {
+        write_history(out, &h)?;
+        outln!("wrote {}", out.display());
+    }
+    if let Some(p) = summary_json {
+        write_json(p, &summary(&r, &h, wall))?;
+    }
+    let got = [r.eta_o, r.eta_s, r.eta_y, r.eta_g].map(|m| m.map(|m| m.value));
+    let sc = &wj.scenario;
+    outln!(
+        "job {job}: β = {}°, lane {}, U_3s = {} m/s, {}, record {}, {:.2} km/h: η_G = {}",
+        sc.beta_deg,
+        sc.lane,
+        sc.u3s,
+        sc.vehicle,
+        wj.record,
+        wj.speed_m_s * 3.6,
+        got[3].map_or("-".into(), |v| format!("{v:.6}"))
+    );
+    match j.stored {
+        None => outln!("  the job has no stored result yet"),
+        Some(s) => {
+            let stored = s.map(|m| m.map(|m| m.value));
+            let same = stored
+                .iter()
+                .zip(&got)
+                .all(|(a, b)| a.map(f64::to_bits) == b.map(f64::to_bits));
+            if !same {
+                bail!(
+                    "job {job}: the replay DIFFERS from the stored result (stored η_G {:?}, now {:?}): \
+                     another build or CPU features?",
+                    stored[3],
+                    got[3]
+                );
+            }
+            outln!("  identical to the stored result, bit for bit");
+        }
     }
     Ok(())
 }

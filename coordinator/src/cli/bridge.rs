@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use wvbi_core::modal::{beam::BeamFile, mdyn, native, ModalModel};
 
-use crate::npy::write_atomic;
+use super::npy::write_atomic;
 
 /// Reads a modal model from a modal folder (MDyn/ABAQUS text files), a native `.json` file, or a bridge
 /// TOML (a `[simply_supported]` beam).
@@ -66,7 +66,7 @@ pub fn build(file: &Path, out: &Path) -> Result<()> {
     let m = load_modal(file)?;
     let json = native::to_json(&m);
     write_atomic(out, |w| std::io::Write::write_all(w, json.as_bytes()))?;
-    println!(
+    outln!(
         "wrote {} ({} modes, {} girders)",
         out.display(),
         m.n_modes(),

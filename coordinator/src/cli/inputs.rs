@@ -12,7 +12,7 @@ use wvbi_core::stats::report::{road_report, wind_report, Check};
 use wvbi_core::wind::{reference_speed, Frame, Sample, WindField, WindGroup, WindModel};
 use wvbi_core::{Campaign, CampaignSources};
 
-use crate::npy::{write_json, write_npy, LeBytes};
+use super::npy::{write_json, write_npy, LeBytes};
 
 /// Loads and validates a campaign file.
 pub fn load_campaign(path: &Path) -> Result<Campaign> {
@@ -36,12 +36,15 @@ fn check_out(out: &Path) -> Result<()> {
 
 /// Prints measured-vs-target checks as a table.
 pub fn print_checks(checks: &[Check]) {
-    println!(
+    outln!(
         "{:<62} {:>13} {:>13} {:>8}",
-        "check", "measured", "target", "ratio"
+        "check",
+        "measured",
+        "target",
+        "ratio"
     );
     for c in checks {
-        println!(
+        outln!(
             "{:<62} {:>13.5e} {:>13.5e} {:>8.3}",
             c.what,
             c.measured,
@@ -132,7 +135,7 @@ fn finish_wind<T: Sample + LeBytes>(
     });
     write_npy(&a.out, &shape, &f.data)?;
     write_json(&sidecar(&a.out), &meta)?;
-    println!(
+    outln!(
         "wrote {} [3, {}, {}] {} ({:.0} MB) and {}; U_b = {:.3} m/s, U_3s measured {:.3} m/s (G = {:.3} over {} s); {:.2} s",
         a.out.display(),
         f.n_points,
@@ -210,7 +213,7 @@ pub fn road(a: &RoadArgs) -> Result<()> {
     });
     write_npy(&a.out, &[2, n], &data).context("writing the road record")?;
     write_json(&sidecar(&a.out), &meta)?;
-    println!(
+    outln!(
         "wrote {} [2, {n}] <f8 (dx = {} m, {:.1} m) and {}; track distance {d} m",
         a.out.display(),
         p.dx,

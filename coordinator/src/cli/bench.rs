@@ -106,40 +106,40 @@ pub fn inputs(c: &Campaign, records: usize, json_out: bool) -> Result<()> {
         }))
     })?;
     if json_out {
-        println!("{}", serde_json::to_string(&result)?);
+        outln!("{}", serde_json::to_string(&result)?);
     } else {
         let g = |k: &str| result[k].as_f64().unwrap_or(f64::NAN);
-        println!(
+        outln!(
             "wvbi bench inputs — paper case, {} points, one thread",
             result["points"]
         );
-        println!(
+        outln!(
             "  wind, first record (model build included)  {:>9.3} s",
             g("wind_first_record_s")
         );
-        println!(
+        outln!(
             "  wind, further records (median of {})       {:>9.3} s",
             records,
             g("wind_next_record_s")
         );
-        println!(
+        outln!(
             "  wind, amortised over 100 records           {:>9.3} s   (target ≤ 0.5 s)",
             g("wind_amortised_100_s")
         );
-        println!(
+        outln!(
             "  road pair (median)                         {:>9.4} s   (target ≤ 0.05 s)",
             g("road_pair_s")
         );
-        println!(
+        outln!(
             "  cached record (f32, {:.0} s window)          {:>9.1} MB  (target ≤ 150 MB)",
             g("record_window_s"),
             g("record_bytes") / 1e6
         );
-        println!(
+        outln!(
             "  wind model                                 {:>9.1} MB",
             g("model_bytes") / 1e6
         );
-        println!(
+        outln!(
             "  peak RSS                                   {:>9.1} MB",
             g("peak_rss_mb")
         );
@@ -207,28 +207,28 @@ pub fn simulate(c: &Campaign, repeats: usize, json_out: bool) -> Result<()> {
         Ok(serde_json::Value::Object(out))
     })?;
     if json_out {
-        println!("{}", serde_json::to_string(&result)?);
+        outln!("{}", serde_json::to_string(&result)?);
     } else {
         let g = |k: &str| result[k].as_f64().unwrap_or(f64::NAN);
-        println!(
+        outln!(
             "wvbi bench simulate — paper case (β = 110°, Lane 4, 28.16 m/s, vehicle 1), one thread"
         );
-        println!(
+        outln!(
             "  modes {} ({} on the vehicle's girder are integrated; the other girder's are exactly decoupled), DOF {}",
             result["modes"], result["active_modes"], result["dof"]
         );
-        println!(
+        outln!(
             "  50 mph: {:>8.2} ms per simulation, {} steps (target ≤ 20 ms)",
             g("ms_per_simulation_50mph"),
             result["steps_50mph"]
         );
-        println!(
+        outln!(
             "  20 mph: {:>8.2} ms per simulation, {} steps",
             g("ms_per_simulation_20mph"),
             result["steps_20mph"]
         );
-        println!("  {:.0} steps/s", g("steps_per_s"));
-        println!("  (not timed above) modal model {:.2} s, one record's wind inputs and deck loads {:.2} s", g("modal_model_s"), g("record_inputs_s"));
+        outln!("  {:.0} steps/s", g("steps_per_s"));
+        outln!("  (not timed above) modal model {:.2} s, one record's wind inputs and deck loads {:.2} s", g("modal_model_s"), g("record_inputs_s"));
     }
     Ok(())
 }

@@ -1,0 +1,508 @@
+//! The `wvbi` command line: one module per command (or group of commands). Each parses its arguments
+//! (a clap `Args` struct), calls the library (`wvbi_core`, `wvbi_coordinator`, `wvbi_worker`) and prints
+//! through [`output`]. No SQL, physics or file-format parsing lives here.
+
+#[macro_use]
+pub mod output;
+mod bench;
+mod bench_farm;
+mod bridge;
+mod db;
+mod inputs;
+mod npy;
+mod results;
+mod retry;
+mod run;
+mod serve;
+mod simulate;
+mod status;
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand, ValueEnum};
+use wvbi_core::wind::Frame;
+
+#[derive(Parser)]
+#[command(
+    name = "wvbi",
+    version,
+    about = "Wind–vehicle–bridge interaction driving-safety campaigns"
+)]
+struct Cli {
+    /// Worker threads for parallel work (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// What a campaign's matrix amounts to: scenarios, chains, jobs, records and a time estimate.
+    Plan {
+        file: PathBuf,
+        /// Cores to spread the estimate over (default: this machine's).
+        #[arg(long)]
+        cores: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a stochastic input record (wind field or road profile) as NumPy .npy + JSON.
+    Inputs {
+        #[command(subcommand)]
+        which: InputsCommand,
+    },
+    /// Build or inspect a bridge's modal model.
+    Bridge {
+        #[command(subcommand)]
+        which: BridgeCommand,
+    },
+    /// One crossing with its time histories. Validation form (no wind): --bridge, --vehicle FILE.
+    Simulate(SimulateArgs),
+    /// Benchmarks that print figures.
+    Bench {
+        #[command(subcommand)]
+        which: BenchCommand,
+    },
+    /// Run a whole campaign on this machine: the coordinator and a local worker, a progress bar with
+    /// ETA. Running it again on the same database resumes; nothing finished is redone.
+    Run(run::RunArgs),
+    /// Serve a campaign to workers over gRPC. The first line on stdout is the bound address.
+    Serve(serve::ServeArgs),
+    /// Where a campaign stands: jobs by state, per-scenario progress, workers, rate and ETA.
+    Status(status::StatusArgs),
+    /// Stored results: η maxima per job, or with --vc the critical speed V_c per record.
+    Results(results::ResultsArgs),
+    /// Jobs parked as failed, with their errors.
+    Failed(results::FailedArgs),
+    /// Put jobs parked as failed back in the queue (the running coordinator, or the next one to start,
+    /// picks the request up).
+    Retry(retry::RetryArgs),
+    /// A consistent copy of a campaign database, also while a coordinator runs on it.
+    Backup(retry::BackupArgs),
+    /// A worker in the benchmark's no-op mode (started by `wvbi bench farm`).
+    #[command(hide = true)]
+    BenchWorker {
+        #[arg(long)]
+        coordinator: String,
+        #[arg(long)]
+        token: String,
+        #[arg(long, default_value_t = 1000)]
+        batch: usize,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FrameArg {
+    /// Generation-plane axes: along-flow û, across-flow v̂, vertical ŵ.
+    Gp,
+    /// Deck axes: u^x, u^y, w.
+    Deck,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Dtype {
+    F64,
+    F32,
+}
+
+#[derive(Subcommand)]
+enum InputsCommand {
+    /// One turbulent wind record at every generated point: [3, N_p, N_t] fluctuations.
+    Wind {
+        #[arg(long)]
+        campaign: PathBuf,
+        /// Wind incidence angle β, degrees (90 = crosswind from the south).
+        #[arg(long)]
+        beta: f64,
+        /// Lane of the case (its wind group follows from β; see docs/inputs.md).
+        #[arg(long)]
+        lane: u32,
+        /// Nominal 3-s gust level U_3s, m/s.
+        #[arg(long)]
+        gust: f64,
+        /// Record index.
+        #[arg(long)]
+        record: u64,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value = "deck")]
+        frame: FrameArg,
+        #[arg(long, value_enum, default_value = "f64")]
+        dtype: Dtype,
+        /// Print measured against target statistics.
+        #[arg(long)]
+        stats: bool,
+    },
+    /// One two-track road record: [2, N_x] (row 0 windward, row 1 leeward).
+    Road {
+        #[arg(long)]
+        campaign: PathBuf,
+        #[arg(long)]
+        record: u64,
+        /// Distance between the wheel tracks, m (default: the campaign's road.default_track_distance_m).
+        #[arg(long)]
+        track_distance: Option<f64>,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        stats: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BridgeCommand {
+    /// Build the modal model of a bridge file (or convert a modal folder) into a native .json file.
+    Build {
+        file: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Print each mode: frequency, damping, kind, girder and where it peaks.
+    Info { modes: PathBuf },
+}
+
+#[derive(clap::Args)]
+struct SimulateArgs {
+    /// Campaign form: the campaign file (wind, road and vehicles from its seeds).
+    #[arg(long, conflicts_with = "bridge")]
+    campaign: Option<PathBuf>,
+    /// Wind angle β, degrees (campaign form).
+    #[arg(long, requires = "campaign")]
+    beta: Option<f64>,
+    /// Lane (campaign form).
+    #[arg(long, requires = "campaign")]
+    lane: Option<u32>,
+    /// Nominal U_3s gust level, m/s (campaign form).
+    #[arg(long, requires = "campaign")]
+    gust: Option<f64>,
+    /// Record index (campaign form).
+    #[arg(long, requires = "campaign")]
+    record: Option<u64>,
+    /// Validation form (no wind): a modal folder (MDyn/ABAQUS text files), native .json modal file, or
+    /// bridge .toml.
+    #[arg(long)]
+    bridge: Option<PathBuf>,
+    /// A vehicle of the campaign by name (campaign form), or a vehicle TOML file (validation form).
+    #[arg(long)]
+    vehicle: Option<String>,
+    /// Replay form: the campaign database holding the job.
+    #[arg(long, requires = "job", conflicts_with_all = ["campaign", "bridge"])]
+    db: Option<PathBuf>,
+    /// Replay form: the job id (as `wvbi results` lists it).
+    #[arg(long)]
+    job: Option<u64>,
+    #[arg(long, conflicts_with = "speed_mph")]
+    speed_kmh: Option<f64>,
+    #[arg(long)]
+    speed_mph: Option<f64>,
+    /// Validation form: `flat` or a file with columns x, z [, z of the second track] in metres.
+    #[arg(long, default_value = "flat")]
+    road: String,
+    /// Validation form: time step, s (the campaign form uses [solver] dt_s).
+    #[arg(long, default_value_t = 0.01)]
+    dt: f64,
+    /// Validation form: deck x of the vehicle centroid at t = 0, m (default: the start of the deck).
+    #[arg(long)]
+    start_x: Option<f64>,
+    /// Deck x of probes whose displacement is recorded, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    probe_x: Vec<String>,
+    /// Time histories as CSV (required in the validation form).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    summary_json: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// The coordinator alone: no-op worker processes over loopback gRPC, every result committed.
+    Farm {
+        #[arg(long, default_value_t = 85_000)]
+        jobs: u64,
+        /// Worker processes.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        /// Jobs per lease.
+        #[arg(long, default_value_t = 1000)]
+        batch: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// One simulation of the paper case at 50 and 20 mph on one thread.
+    Simulate {
+        /// Campaign file (default: the embedded examples/paper.toml).
+        #[arg(long)]
+        campaign: Option<PathBuf>,
+        /// Runs per speed (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Stochastic inputs of the paper's case on one thread.
+    Inputs {
+        /// Campaign file (default: the embedded examples/paper.toml).
+        #[arg(long)]
+        campaign: Option<PathBuf>,
+        /// Further records to time.
+        #[arg(long, default_value_t = 10)]
+        records: usize,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Runs the command line: parses, sets up logging, dispatches, and reports an error with status 1.
+pub fn main() {
+    let cli = Cli::parse();
+    // `serve` logs workers coming and going; the other commands only warnings (and `run` a progress bar).
+    let default_filter = if matches!(cli.command, Command::Serve(_)) {
+        "warn,wvbi_coordinator=info"
+    } else {
+        "warn"
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("WVBI_LOG")
+                .or_else(|_| tracing_subscriber::EnvFilter::try_from_default_env())
+                .unwrap_or_else(|_| default_filter.into()),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(
+            std::io::IsTerminal::is_terminal(&std::io::stderr())
+                && std::env::var_os("NO_COLOR").is_none(),
+        )
+        .init();
+    if let Err(e) = run(cli) {
+        // A closed pipe (`wvbi results | head`) is not an error.
+        if e.chain().any(|c| {
+            c.downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+        }) {
+            return;
+        }
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    if let Some(n) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build_global()?;
+    }
+    match cli.command {
+        Command::Inputs {
+            which:
+                InputsCommand::Wind {
+                    campaign,
+                    beta,
+                    lane,
+                    gust,
+                    record,
+                    out,
+                    frame,
+                    dtype,
+                    stats,
+                },
+        } => inputs::wind(&inputs::WindArgs {
+            campaign,
+            beta,
+            lane,
+            gust,
+            record,
+            out,
+            frame: match frame {
+                FrameArg::Gp => Frame::Gp,
+                FrameArg::Deck => Frame::Deck,
+            },
+            f32: matches!(dtype, Dtype::F32),
+            stats,
+        }),
+        Command::Inputs {
+            which:
+                InputsCommand::Road {
+                    campaign,
+                    record,
+                    track_distance,
+                    out,
+                    stats,
+                },
+        } => inputs::road(&inputs::RoadArgs {
+            campaign,
+            record,
+            track_distance,
+            out,
+            stats,
+        }),
+        Command::Plan { file, cores, json } => {
+            let c = inputs::load_campaign(&file)?;
+            let p = wvbi_core::plan::plan(&c);
+            if json {
+                outln!("{}", serde_json::to_string(&p)?);
+                return Ok(());
+            }
+            if c.spec.matrix.is_none() {
+                anyhow::bail!("{}: the campaign has no [matrix] section", file.display());
+            }
+            let cores = cores
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                .max(1);
+            let hours = |s: f64| s / 3600.0;
+            outln!("{}: {}", file.display(), c.spec.name);
+            outln!("  scenarios (β, lane, gust, vehicle)  {:>10}", p.scenarios);
+            outln!("  ladder chains (scenario, record)    {:>10}", p.chains);
+            outln!("  speeds per ladder                   {:>10}", p.speeds);
+            outln!(
+                "  jobs, worst case                    {:>10}",
+                p.jobs_worst_case
+            );
+            outln!(
+                "  jobs, expected                      {:>10}  ({})",
+                p.jobs_expected,
+                if c.spec.policy.stop_at_first_accident {
+                    "ladders stop at the first accident: the paper's share of the worst case, before anything has run"
+                } else {
+                    "every speed of every ladder runs"
+                }
+            );
+            outln!(
+                "  wind records                        {:>10}",
+                p.wind_records
+            );
+            outln!(
+                "  road records                        {:>10}",
+                p.road_records
+            );
+            outln!(
+                "  estimated time on {cores} core(s): {:.1} h expected, {:.1} h worst case (CPU {:.1} h / {:.1} h; from the reference benchmarks: {} µs per step, {} s per wind record)",
+                hours(p.cpu_seconds_expected) / cores as f64,
+                hours(p.cpu_seconds_worst_case) / cores as f64,
+                hours(p.cpu_seconds_expected),
+                hours(p.cpu_seconds_worst_case),
+                wvbi_core::plan::REFERENCE_SECONDS_PER_STEP * 1e6,
+                wvbi_core::plan::REFERENCE_SECONDS_PER_WIND_RECORD,
+            );
+            Ok(())
+        }
+        Command::Bridge {
+            which: BridgeCommand::Build { file, out },
+        } => bridge::build(&file, &out),
+        Command::Bridge {
+            which: BridgeCommand::Info { modes },
+        } => bridge::info(&modes),
+        Command::Simulate(a) if a.job.is_some() => simulate::replay(
+            a.db,
+            a.job.unwrap_or(0),
+            a.out.as_deref(),
+            a.summary_json.as_deref(),
+        ),
+        Command::Simulate(a) => {
+            let Some(vehicle) = a.vehicle else {
+                anyhow::bail!("give --vehicle (a campaign vehicle's name, or a vehicle file)");
+            };
+            let speed_mps = match (a.speed_kmh, a.speed_mph) {
+                (Some(k), None) => k / 3.6,
+                (None, Some(m)) => m * 0.447_04,
+                _ => anyhow::bail!("give the driving speed with --speed-kmh or --speed-mph"),
+            };
+            let probes = a
+                .probe_x
+                .iter()
+                .map(|p| {
+                    p.parse::<f64>()
+                        .map_err(|_| anyhow::anyhow!("--probe-x `{p}`: not a number"))
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            if let Some(campaign) = a.campaign {
+                let (Some(beta), Some(lane), Some(gust), Some(record)) =
+                    (a.beta, a.lane, a.gust, a.record)
+                else {
+                    anyhow::bail!("the campaign form needs --beta, --lane, --gust and --record");
+                };
+                return simulate::campaign(&simulate::CampaignArgs {
+                    campaign,
+                    beta,
+                    lane,
+                    gust,
+                    record,
+                    vehicle,
+                    speed_mps,
+                    probes,
+                    probe_names: a.probe_x,
+                    out: a.out,
+                    summary: a.summary_json,
+                });
+            }
+            let Some(bridge) = a.bridge else {
+                anyhow::bail!("give --campaign (campaign form) or --bridge (validation form)")
+            };
+            let Some(out) = a.out else {
+                anyhow::bail!("the validation form needs --out HIST.csv")
+            };
+            let bridge_start = bridge::load_modal(&bridge)?.girders[0].x[0];
+            simulate::validation(&simulate::ValidationArgs {
+                bridge,
+                vehicle: PathBuf::from(vehicle),
+                speed_mps,
+                road: (a.road != "flat").then(|| PathBuf::from(&a.road)),
+                dt: a.dt,
+                start_x: a.start_x.unwrap_or(bridge_start),
+                probes,
+                probe_names: a.probe_x,
+                out,
+                summary: a.summary_json,
+            })
+        }
+        Command::Bench {
+            which:
+                BenchCommand::Simulate {
+                    campaign,
+                    repeats,
+                    json,
+                },
+        } => bench::simulate(&bench_campaign(campaign)?, repeats.max(1), json),
+        Command::Bench {
+            which:
+                BenchCommand::Inputs {
+                    campaign,
+                    records,
+                    json,
+                },
+        } => bench::inputs(&bench_campaign(campaign)?, records.max(1), json),
+        Command::Bench {
+            which:
+                BenchCommand::Farm {
+                    jobs,
+                    workers,
+                    batch,
+                    json,
+                },
+        } => bench_farm::bench_farm(jobs.max(1), workers, batch.max(1), json),
+        Command::BenchWorker {
+            coordinator,
+            token,
+            batch,
+        } => bench_farm::bench_worker(coordinator, token, batch),
+        Command::Run(a) => run::run(a),
+        Command::Serve(a) => serve::serve(a),
+        Command::Status(a) => status::status(a),
+        Command::Results(a) => results::results(a),
+        Command::Failed(a) => results::failed(a),
+        Command::Retry(a) => retry::retry(a),
+        Command::Backup(a) => retry::backup(a),
+    }
+}
+
+/// The campaign a benchmark runs: the given file, or the embedded paper campaign.
+fn bench_campaign(path: Option<PathBuf>) -> Result<wvbi_core::Campaign> {
+    Ok(match path {
+        Some(p) => inputs::load_campaign(&p)?,
+        None => wvbi_core::CampaignSources::embedded_paper().build()?,
+    })
+}

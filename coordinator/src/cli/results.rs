@@ -1,0 +1,232 @@
+//! `wvbi results` and `wvbi failed`: stored results, critical speeds and parked jobs as tables.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use wvbi_coordinator::store::{
+    CampaignStore, CriticalRecord, FailedJob, Filter, ResultRecord, ScenarioKey, StoredMax,
+};
+
+use super::db::{find_db, open, runtime};
+use super::output::{emit, Cell, Format};
+
+/// Stored results: η maxima per job, or with --vc the critical speed V_c per record.
+#[derive(clap::Args)]
+pub struct ResultsArgs {
+    /// The campaign database (default: the only *.wvbi.sqlite in the current directory).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// Only this wind incidence angle β, degrees.
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// Only this lane.
+    #[arg(long)]
+    pub lane: Option<u32>,
+    /// Only this U_3s gust level, m/s.
+    #[arg(long)]
+    pub gust: Option<f64>,
+    /// Only this vehicle (by its name in the campaign).
+    #[arg(long)]
+    pub vehicle: Option<String>,
+    /// Only this record index.
+    #[arg(long)]
+    pub record: Option<u64>,
+    /// V_c per (scenario, record) instead of η per job.
+    #[arg(long)]
+    pub vc: bool,
+    /// Comma-separated values with a header line.
+    #[arg(long, conflicts_with = "json")]
+    pub csv: bool,
+    /// A JSON array of objects.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Jobs parked as failed, with their errors.
+#[derive(clap::Args)]
+pub struct FailedArgs {
+    /// The campaign database (default: the only *.wvbi.sqlite in the current directory).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// Comma-separated values with a header line.
+    #[arg(long, conflicts_with = "json")]
+    pub csv: bool,
+    /// A JSON array of objects.
+    #[arg(long)]
+    pub json: bool,
+}
+
+const RESULT_COLUMNS: [&str; 29] = [
+    "job_id",
+    "beta_deg",
+    "lane",
+    "u3s_m_s",
+    "vehicle",
+    "record",
+    "speed",
+    "speed_unit",
+    "speed_kmh",
+    "eta_o",
+    "eta_o_t_s",
+    "eta_o_x_m",
+    "eta_s",
+    "eta_s_t_s",
+    "eta_s_x_m",
+    "eta_y",
+    "eta_y_t_s",
+    "eta_y_x_m",
+    "eta_g",
+    "eta_g_t_s",
+    "eta_g_x_m",
+    "governing",
+    "steps",
+    "attempt",
+    "worker_id",
+    "wall_time_ms",
+    "solver_version",
+    "wind_seed",
+    "road_seed",
+];
+
+const VC_COLUMNS: [&str; 10] = [
+    "scenario_id",
+    "beta_deg",
+    "lane",
+    "u3s_m_s",
+    "vehicle",
+    "record",
+    "vc_kmh",
+    "vc_m_s",
+    "censored",
+    "first_accident_kmh",
+];
+
+const FAILED_COLUMNS: [&str; 10] = [
+    "job_id",
+    "beta_deg",
+    "lane",
+    "u3s_m_s",
+    "vehicle",
+    "record",
+    "speed",
+    "speed_unit",
+    "attempts",
+    "error",
+];
+
+fn scenario_cells(s: &ScenarioKey) -> [Cell; 4] {
+    [
+        Cell::Float(s.beta_deg),
+        Cell::Int(s.lane as i64),
+        Cell::Float(s.u3s_m_s),
+        Cell::Text(s.vehicle.clone()),
+    ]
+}
+
+fn max_cells(m: &Option<StoredMax>) -> [Cell; 3] {
+    [
+        m.map(|m| m.value).into(),
+        m.map(|m| m.t_s).into(),
+        m.map(|m| m.x_m).into(),
+    ]
+}
+
+fn result_row(r: &ResultRecord) -> Vec<Cell> {
+    let x = &r.result;
+    let mut row = vec![Cell::Int(r.job_id as i64)];
+    row.extend(scenario_cells(&r.scenario));
+    row.extend([
+        Cell::Int(r.record as i64),
+        Cell::Float(r.speed),
+        Cell::Text(r.speed_unit.clone()),
+        Cell::Float(r.speed_kmh),
+    ]);
+    for m in &x.eta {
+        row.extend(max_cells(m));
+    }
+    row.extend([
+        x.governing
+            .map_or(Cell::Null, |g| Cell::Text(g.as_str().into())),
+        Cell::Int(x.steps as i64),
+        Cell::Int(x.attempt as i64),
+        Cell::Int(x.worker_id as i64),
+        Cell::Int(x.wall_time_ms as i64),
+        Cell::Text(x.solver_version.clone()),
+        Cell::UInt(x.wind_seed),
+        Cell::UInt(x.road_seed),
+    ]);
+    row
+}
+
+fn vc_row(r: &CriticalRecord) -> Vec<Cell> {
+    let mut row = vec![Cell::Int(r.scenario.scenario_id)];
+    row.extend(scenario_cells(&r.scenario));
+    row.extend([
+        Cell::Int(r.record as i64),
+        Cell::Float(r.value.kmh),
+        Cell::Float(r.value.m_s),
+        Cell::Int(r.value.censored as i64),
+        r.value.first_accident_kmh.into(),
+    ]);
+    row
+}
+
+fn failed_row(f: &FailedJob) -> Vec<Cell> {
+    let mut row = vec![Cell::Int(f.job_id as i64)];
+    row.extend(scenario_cells(&f.scenario));
+    row.extend([
+        Cell::Int(f.record as i64),
+        Cell::Float(f.speed),
+        Cell::Text(f.speed_unit.clone()),
+        Cell::Int(f.attempts as i64),
+        f.error.clone().map_or(Cell::Null, Cell::Text),
+    ]);
+    row
+}
+
+/// `wvbi results`.
+pub fn results(a: ResultsArgs) -> Result<()> {
+    let db = find_db(a.db)?;
+    let filter = Filter {
+        beta: a.beta,
+        lane: a.lane,
+        gust: a.gust,
+        vehicle: a.vehicle,
+        record: a.record,
+    };
+    let format = Format::of(a.csv, a.json);
+    runtime()?.block_on(async move {
+        let store = open(&db).await?;
+        if a.vc {
+            let rows: Vec<Vec<Cell>> = store
+                .critical_speeds(&filter)
+                .await?
+                .iter()
+                .map(vc_row)
+                .collect();
+            emit(&VC_COLUMNS, &rows, format);
+        } else {
+            let rows: Vec<Vec<Cell>> = store
+                .results(&filter)
+                .await?
+                .iter()
+                .map(result_row)
+                .collect();
+            emit(&RESULT_COLUMNS, &rows, format);
+        }
+        store.close().await;
+        Ok(())
+    })
+}
+
+/// `wvbi failed`.
+pub fn failed(a: FailedArgs) -> Result<()> {
+    let db = find_db(a.db)?;
+    runtime()?.block_on(async move {
+        let store = open(&db).await?;
+        let rows: Vec<Vec<Cell>> = store.failed().await?.iter().map(failed_row).collect();
+        emit(&FAILED_COLUMNS, &rows, Format::of(a.csv, a.json));
+        store.close().await;
+        Ok(())
+    })
+}

@@ -1,0 +1,216 @@
+//! `wvbi run FILE`: the coordinator and a local worker on this machine, with a progress bar.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Result};
+use wvbi_coordinator::service::{self, CoordinatorBuilder, Running};
+use wvbi_coordinator::store::{default_db, Applied, CampaignStore, SqliteStore};
+use wvbi_coordinator::token::random_token;
+use wvbi_core::CampaignSources;
+
+use super::db::runtime;
+
+/// Run a whole campaign on this machine: the coordinator and a local worker, a progress bar with
+/// ETA. Running it again on the same database resumes; nothing finished is redone.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The campaign file (TOML).
+    pub file: PathBuf,
+    /// The campaign database (default: <campaign name>.wvbi.sqlite in the current directory).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// Solver threads of the local worker (default: all cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Reads a campaign and everything it refers to, and validates it (nothing is written on error).
+pub fn load_sources(file: &Path) -> Result<(CampaignSources, wvbi_core::Campaign)> {
+    let src = CampaignSources::load(file)?;
+    let c = service::validate(&src).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    Ok((src, c))
+}
+
+/// Says what applying the campaign did.
+pub fn describe(applied: &Applied, db: &Path) {
+    match applied {
+        Applied::Created => eprintln!("{}: new campaign database", db.display()),
+        Applied::Unchanged => eprintln!("{}: resuming", db.display()),
+        Applied::Extended(what) => eprintln!(
+            "{}: campaign extended ({}); every result is kept",
+            db.display(),
+            what.join(", ")
+        ),
+    }
+}
+
+/// The closing line of `run` and `serve`.
+pub async fn summary(store: &dyn CampaignStore, db: &Path) -> Result<()> {
+    let d = store.decided().await?;
+    eprintln!(
+        "V_c decided for {} of {} (scenario, record) ladders; see `wvbi results --db {} --vc`",
+        d.decided,
+        d.chains,
+        db.display()
+    );
+    Ok(())
+}
+
+fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(0)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} jobs ({per_sec}, ETA {eta}) {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+/// `wvbi run`.
+pub fn run(a: RunArgs) -> Result<()> {
+    let (src, campaign) = load_sources(&a.file)?;
+    let db = a.db.unwrap_or_else(|| default_db(&campaign.spec.name));
+    let threads = a
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    runtime()?.block_on(async move {
+        let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
+        let (applied, loaded) = service::prepare(&*store, &src, &campaign).await?;
+        describe(&applied, &db);
+        let token = random_token();
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
+            .token(token.clone())
+            .start(listener)
+            .await?;
+        let c0 = running.shared.counts();
+        if c0.open() == 0 {
+            running.stop().await?;
+            eprintln!(
+                "nothing left to run: {} results, {} failed",
+                c0.done, c0.failed
+            );
+            summary(&*store, &db).await?;
+            store.close().await;
+            return Ok(());
+        }
+        let outcome = drive(&running, token, threads, a.quiet).await;
+        running.stop().await?;
+        let (interrupted, elapsed) = outcome?;
+        let c = store.state_counts().await?;
+        eprintln!(
+            "{} in {:.1} s: {} results, {} failed",
+            if interrupted {
+                "interrupted (run again to resume)"
+            } else {
+                "campaign complete"
+            },
+            elapsed,
+            c.done,
+            c.failed,
+        );
+        summary(&*store, &db).await?;
+        store.close().await;
+        Ok(())
+    })
+}
+
+/// Runs the local worker against `running` until the campaign is complete or the user interrupts it:
+/// `(interrupted, seconds)`.
+async fn drive(
+    running: &Running,
+    token: String,
+    threads: usize,
+    quiet: bool,
+) -> Result<(bool, f64)> {
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let cfg = wvbi_worker::Config {
+        coordinator: format!("http://{}", running.addr),
+        token,
+        ca_pem: None,
+        threads,
+        cache_mb: 2048,
+        name: "local".into(),
+        mode: wvbi_worker::Mode::Solver,
+        lease_batch: 0,
+        give_up_after: None,
+    };
+    let mut worker = tokio::spawn(wvbi_worker::run(cfg, stop_rx));
+    // The worker's outcome, when it ended before the campaign did (a fatal error).
+    let mut worker_ended = None;
+    let t0 = Instant::now();
+    let c0 = running.shared.counts();
+    let done0 = c0.finished();
+    let bar = progress_bar(quiet);
+    let mut finished = running.shared.finished.subscribe();
+    let mut broken = running.shared.broken.subscribe();
+    let mut tick = tokio::time::interval(Duration::from_millis(200));
+    let mut interrupted = false;
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = finished.wait_for(|v| *v) => {}
+            _ = broken.changed() => {}
+            _ = tokio::signal::ctrl_c() => { interrupted = true; }
+            _ = term.recv() => { interrupted = true; }
+            w = &mut worker, if worker_ended.is_none() => { worker_ended = Some(w); }
+        }
+        if worker_ended.is_some() && !*finished.borrow() {
+            bar.abandon();
+            match worker_ended {
+                Some(Ok(Err(e))) => bail!("the local worker stopped: {e}; run again to resume"),
+                Some(Err(e)) => bail!("the local worker panicked: {e}; run again to resume"),
+                _ => bail!(
+                    "the local worker stopped before the campaign was complete; run again to resume"
+                ),
+            }
+        }
+        let c = running.shared.counts();
+        let total = c.open() + c.finished();
+        bar.set_length((total - done0) as u64);
+        bar.set_position((c.finished() - done0) as u64);
+        bar.set_message(if c.failed > 0 {
+            format!("{} failed", c.failed)
+        } else {
+            String::new()
+        });
+        if let Some(e) = running.shared.broken.borrow().clone() {
+            bar.abandon();
+            let _ = stop_tx.send(true);
+            bail!("the store failed: {e}; run again to resume from what was committed");
+        }
+        if interrupted || *finished.borrow() {
+            break;
+        }
+    }
+    if interrupted {
+        bar.abandon_with_message("interrupted");
+        let _ = stop_tx.send(true);
+    } else {
+        bar.finish();
+    }
+    let w = match worker_ended {
+        Some(w) => Ok(w),
+        None => tokio::time::timeout(Duration::from_secs(120), worker).await,
+    };
+    match w {
+        Ok(Ok(Ok(_))) => {}
+        Ok(Ok(Err(e))) => bail!("the local worker stopped: {e}"),
+        Ok(Err(e)) => bail!("the local worker panicked: {e}"),
+        Err(_) => eprintln!("the local worker did not stop within 120 s"),
+    }
+    Ok((interrupted, t0.elapsed().as_secs_f64()))
+}

@@ -1,0 +1,134 @@
+//! `wvbi serve FILE --listen ADDR`: serve a campaign to workers over gRPC.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use wvbi_coordinator::service::{self, CoordinatorBuilder, Tls};
+use wvbi_coordinator::store::{default_db, CampaignStore, SqliteStore};
+use wvbi_coordinator::token::serve_token;
+
+use super::db::runtime;
+use super::run::{describe, load_sources};
+
+/// Serve a campaign to workers over gRPC. The first line on stdout is the bound address.
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    /// The campaign file (TOML).
+    pub file: PathBuf,
+    /// IP:PORT to listen on (port 0: any free port).
+    #[arg(long)]
+    pub listen: String,
+    /// The campaign database (default: <campaign name>.wvbi.sqlite in the current directory).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// The token workers must present (default: read from, or generated into, <db>.token).
+    #[arg(long, conflicts_with = "token_file")]
+    pub token: Option<String>,
+    /// A file whose first line is the token.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// PEM certificate chain for TLS.
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key for TLS.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Allow a non-loopback address without TLS (the token and results travel in clear text).
+    #[arg(long)]
+    pub insecure: bool,
+    /// Once the campaign is complete, keep serving until every recently seen worker has been
+    /// told, at most this long, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub linger: f64,
+}
+
+fn read_file(p: &Path, what: &str) -> Result<Vec<u8>> {
+    std::fs::read(p).with_context(|| format!("{what} {}: cannot read", p.display()))
+}
+
+/// `wvbi serve`.
+pub fn serve(a: ServeArgs) -> Result<()> {
+    let addr: SocketAddr = a.listen.parse().with_context(|| {
+        format!(
+            "--listen {}: expected IP:PORT (e.g. 127.0.0.1:50051 or 0.0.0.0:50051)",
+            a.listen
+        )
+    })?;
+    let tls = match (&a.tls_cert, &a.tls_key) {
+        (Some(c), Some(k)) => Some(Tls {
+            cert_pem: read_file(c, "--tls-cert")?,
+            key_pem: read_file(k, "--tls-key")?,
+        }),
+        (None, None) => None,
+        _ => bail!("--tls-cert and --tls-key go together"),
+    };
+    if tls.is_none() && !addr.ip().is_loopback() && !a.insecure {
+        bail!(
+            "--listen {addr}: a non-loopback address without TLS sends the token and results in clear \
+             text; give --tls-cert and --tls-key, or --insecure to accept that"
+        );
+    }
+    let linger = Duration::from_secs_f64(a.linger.max(0.0));
+    let (src, campaign) = load_sources(&a.file)?;
+    let db =
+        a.db.clone()
+            .unwrap_or_else(|| default_db(&campaign.spec.name));
+    runtime()?.block_on(async move {
+        let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
+        let (applied, loaded) = service::prepare(&*store, &src, &campaign).await?;
+        describe(&applied, &db);
+        let policy = service::policy_of(&campaign);
+        let (token, generated) = serve_token(a.token.as_deref(), a.token_file.as_deref(), &db)?;
+        if let Some(p) = generated {
+            eprintln!(
+                "generated a token in {} (give it to workers with --token-file)",
+                p.display()
+            );
+        }
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("--listen {addr}: cannot bind"))?;
+        let running = CoordinatorBuilder::new(store.clone(), loaded, policy)
+            .token(token)
+            .tls(tls)
+            .start(listener)
+            .await?;
+        {
+            // The address line is the contract with scripts: a failure to write it is an error.
+            use std::io::Write;
+            let mut out = std::io::stdout().lock();
+            writeln!(out, "{}", running.addr)?;
+            out.flush()?;
+        }
+        eprintln!("serving {} on {}", campaign.spec.name, running.addr);
+        let mut finished = running.shared.finished.subscribe();
+        let mut broken = running.shared.broken.subscribe();
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let reason = tokio::select! {
+            _ = finished.wait_for(|v| *v) => "complete",
+            _ = broken.changed() => "store failed",
+            _ = term.recv() => "terminated",
+            _ = tokio::signal::ctrl_c() => "interrupted",
+        };
+        if reason == "complete" {
+            // Let the workers learn that the campaign is complete before the server goes away: wait
+            // until every worker seen in the last lease period has been told, at most --linger.
+            let t0 = Instant::now();
+            while t0.elapsed() < linger && !running.shared.workers_told(policy.lease_ms) {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        }
+        let broken_msg = running.shared.broken.borrow().clone();
+        running.stop().await?;
+        let c = store.state_counts().await?;
+        eprintln!("{reason}: {} results, {} failed", c.done, c.failed);
+        store.close().await;
+        if let Some(e) = broken_msg {
+            bail!("the store failed: {e}; run again to resume from what was committed");
+        }
+        Ok(())
+    })
+}

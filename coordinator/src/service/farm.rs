@@ -1,0 +1,260 @@
+//! The campaign state behind the service's lock: the scheduler, the loaded store rows it indexes, and
+//! the workers seen in this run; [`Farm::drain`] turns the scheduler's changes into store writes.
+
+use std::collections::{HashMap, HashSet};
+
+use wvbi_core::seeds::milli;
+use wvbi_proto::v1 as pb;
+
+use crate::scheduler::{state_index, CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
+use crate::store::{CriticalRow, CriticalValue, JobStatus, JobUpdate, Loaded, WriteSet};
+
+/// What the coordinator knows about a worker in this run.
+#[derive(Debug, Clone)]
+pub struct WorkerInfo {
+    pub name: String,
+    pub last_seen: Millis,
+    /// The worker was told the campaign is complete.
+    pub told_complete: bool,
+}
+
+/// The store's name of a scheduler state.
+pub fn status_of(st: &JobState) -> JobStatus {
+    JobStatus::ALL[state_index(st)]
+}
+
+/// The campaign state behind the lock.
+pub struct Farm {
+    pub sched: Scheduler,
+    pub loaded: Loaded,
+    /// Job id of (chain, rung): `job_ids[chain * speeds + rung]`.
+    job_ids: Vec<u32>,
+    /// Wind-record group id of (group angle mdeg, U_3s mm/s).
+    pub(super) group_of: HashMap<(i64, i64), u32>,
+    pub workers: HashMap<u64, WorkerInfo>,
+    pub(super) next_worker: u64,
+    pub policy: Policy,
+    /// Results accepted in this run.
+    pub accepted: u64,
+}
+
+/// The scheduler state of a job as the store left it (done, failed, or ready with its attempts).
+fn restored_state(
+    status: JobStatus,
+    attempts: u32,
+    error: Option<&str>,
+    eta: Option<f64>,
+) -> JobState {
+    match (status, eta) {
+        (JobStatus::Done, Some(e)) => JobState::Done { eta_g: e },
+        (JobStatus::Done, None) => JobState::Done { eta_g: 0.0 },
+        (JobStatus::Failed, _) => JobState::Failed {
+            attempts,
+            error: error.unwrap_or_default().to_string(),
+        },
+        _ => JobState::Ready { attempts },
+    }
+}
+
+impl Farm {
+    /// Builds the state from a loaded store.
+    pub fn new(loaded: Loaded, policy: Policy) -> Farm {
+        let mut group_of = HashMap::new();
+        let wind_group: Vec<u32> = loaded
+            .scenarios
+            .iter()
+            .map(|s| {
+                let k = (s.row.wind_group_mdeg, milli(s.row.u3s));
+                let n = group_of.len() as u32;
+                *group_of.entry(k).or_insert(n)
+            })
+            .collect();
+        let speeds = loaded.speeds.len() as u16;
+        let chains: Vec<(u32, u64)> = loaded
+            .chains
+            .iter()
+            .map(|c| (c.scenario, c.record))
+            .collect();
+        let mut job_ids = vec![0u32; chains.len() * speeds as usize];
+        for (i, &(chain, rung)) in loaded.jobs.iter().enumerate() {
+            job_ids[chain as usize * speeds as usize + rung as usize] = i as u32 + 1;
+        }
+        let known: Vec<(JobKey, JobState)> = loaded
+            .known
+            .iter()
+            .filter_map(|k| {
+                let (chain, rung) = *loaded.jobs.get(k.id as usize - 1)?;
+                let st = restored_state(k.status, k.attempts, k.last_error.as_deref(), k.eta_g);
+                Some((JobKey { chain, speed: rung }, st))
+            })
+            .collect();
+        let sched = Scheduler::restore(policy, wind_group, speeds, &chains, known);
+        let next_worker = loaded.max_worker_id + 1;
+        let mut farm = Farm {
+            sched,
+            loaded,
+            job_ids,
+            group_of,
+            workers: Default::default(),
+            next_worker,
+            policy,
+            accepted: 0,
+        };
+        farm.journal_only_differences();
+        farm
+    }
+
+    /// After a restore, keeps in the scheduler's journal only what differs from the store.
+    fn journal_only_differences(&mut self) {
+        let n = self.speeds();
+        let (jobs, chains_changed) = self.sched.drain_changes();
+        let keep: HashSet<JobKey> = jobs
+            .into_iter()
+            .filter(|k| {
+                let id = self.job_ids[k.chain as usize * n + k.speed as usize] as usize;
+                let stored = self.loaded.job_states.get(id.wrapping_sub(1)).copied();
+                self.sched.state(*k).map(status_of) != stored
+            })
+            .collect();
+        let chains_keep: Vec<u32> = chains_changed
+            .into_iter()
+            .filter(|c| {
+                let now = self.sched.critical_speed(*c);
+                let stored = self.loaded.critical.get(c);
+                match (now, stored) {
+                    (None, None) => false,
+                    (Some(_), None) | (None, Some(_)) => true,
+                    (Some(CriticalSpeed::Censored), Some((_, censored))) => !censored,
+                    (Some(CriticalSpeed::Found(r)), Some((v, censored))) => {
+                        let m_s = r.map_or(0.0, |r| self.loaded.speeds[r as usize].1.m_s);
+                        *censored || m_s.to_bits() != v.to_bits()
+                    }
+                }
+            })
+            .collect();
+        // Put the changes the store does not hold back in the journal.
+        self.sched
+            .journal(keep.into_iter(), chains_keep.into_iter());
+    }
+
+    fn speeds(&self) -> usize {
+        self.loaded.speeds.len()
+    }
+
+    /// The job id of a scheduler key.
+    pub fn job_id(&self, k: JobKey) -> u64 {
+        self.job_ids[k.chain as usize * self.speeds() + k.speed as usize] as u64
+    }
+
+    /// The scheduler key of a job id.
+    pub fn key(&self, id: u64) -> Option<JobKey> {
+        let (chain, speed) = *self.loaded.jobs.get((id as usize).checked_sub(1)?)?;
+        Some(JobKey { chain, speed })
+    }
+
+    /// The stored form of a chain's critical speed.
+    fn critical_value(&self, c: CriticalSpeed) -> CriticalValue {
+        let sp = &self.loaded.speeds;
+        match c {
+            CriticalSpeed::Found(Some(r)) => CriticalValue {
+                m_s: sp[r as usize].1.m_s,
+                kmh: sp[r as usize].1.kmh,
+                censored: false,
+                first_accident_kmh: sp.get(r as usize + 1).map(|s| s.1.kmh),
+            },
+            CriticalSpeed::Found(None) => CriticalValue {
+                m_s: 0.0,
+                kmh: 0.0,
+                censored: false,
+                first_accident_kmh: sp.first().map(|s| s.1.kmh),
+            },
+            CriticalSpeed::Censored => {
+                let top = sp[sp.len() - 1].1;
+                CriticalValue {
+                    m_s: top.m_s,
+                    kmh: top.kmh,
+                    censored: true,
+                    first_accident_kmh: None,
+                }
+            }
+        }
+    }
+
+    /// The state changes since the last call, as store writes.
+    pub fn drain(&mut self, w: &mut WriteSet) {
+        let (mut jobs, chains) = self.sched.drain_changes();
+        // A job's current state is what is written, so each job once is enough.
+        jobs.sort_unstable();
+        jobs.dedup();
+        w.jobs.reserve(jobs.len());
+        for k in jobs {
+            let st = self.sched.state(k);
+            let (attempts, owner, deadline_ms, error) = match st {
+                Some(JobState::Ready { attempts }) => (Some(*attempts), None, None, None),
+                Some(JobState::Leased {
+                    worker,
+                    attempt,
+                    deadline,
+                }) => (Some(*attempt), Some(*worker), Some(*deadline), None),
+                Some(JobState::Failed { attempts, error }) => {
+                    (Some(*attempts), None, None, Some(error.clone()))
+                }
+                // Waiting, done, skipped: the stored attempt count stays.
+                _ => (None, None, None, None),
+            };
+            w.jobs.push(JobUpdate {
+                id: self.job_id(k),
+                status: st.map_or(JobStatus::Waiting, status_of),
+                attempts,
+                owner,
+                deadline_ms,
+                error,
+            });
+        }
+        for chain in chains {
+            let value = self
+                .sched
+                .critical_speed(chain)
+                .map(|c| self.critical_value(c));
+            w.critical.push(CriticalRow {
+                chain_id: chain as u64 + 1,
+                value,
+            });
+        }
+    }
+
+    /// The protocol message of a leased job.
+    pub fn job_message(&self, k: JobKey, attempt: u32) -> pb::Job {
+        let ch = self.loaded.chains[k.chain as usize];
+        let s = &self.loaded.scenarios[ch.scenario as usize].row;
+        let speed = self.loaded.speeds[k.speed as usize].1;
+        pb::Job {
+            job_id: self.job_id(k),
+            attempt,
+            scenario: Some(pb::Scenario {
+                beta_deg: s.beta_deg,
+                lane: s.lane,
+                u3s: s.u3s,
+                vehicle: s.vehicle.clone(),
+            }),
+            record: ch.record,
+            speed_kmh: speed.kmh,
+            speed_m_s: speed.m_s,
+            wind_record: Some(pb::WindRecordKey {
+                group_angle_mdeg: s.wind_group_mdeg,
+                u3s_mm_s: milli(s.u3s),
+                record: ch.record,
+            }),
+            wind_seed: ch.wind_seed,
+            road_seed: ch.road_seed,
+            track_distance_mm: s.track_mm,
+        }
+    }
+
+    /// Whether every worker seen within `recent_ms` has been told that the campaign is complete.
+    pub fn workers_told(&self, now: Millis, recent_ms: Millis) -> bool {
+        self.workers
+            .values()
+            .all(|w| w.told_complete || now - w.last_seen > recent_ms)
+    }
+}

@@ -1,0 +1,376 @@
+//! The coordinator's async shell: the gRPC service over the synchronous [`Scheduler`] and a
+//! [`CampaignStore`].
+//!
+//! Every request takes the state lock, lets the scheduler decide, queues the resulting state changes
+//! with the store while still holding the lock (so the store sees changes in the order they happened),
+//! releases the lock and answers only once the changes are committed. A result acknowledged to a worker
+//! has therefore reached the store's durable log: it survives a `kill -9` of the coordinator. If the
+//! store ever fails to commit, the coordinator stops serving (its memory would be ahead of its
+//! database); restarting it resumes from what was committed.
+//!
+//! - `farm.rs`: the state behind the lock and its translation into store writes;
+//! - `grpc.rs`: the protocol handlers and the token check;
+//! - `error.rs`: the service's errors and their mapping to gRPC status codes.
+//!
+//! [`Scheduler`]: crate::scheduler::Scheduler
+
+mod error;
+mod farm;
+mod grpc;
+
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use tokio::sync::watch;
+use wvbi_core::config::{Campaign, CampaignSources};
+use wvbi_proto::tonic::{self, Status};
+
+pub use error::ServiceError;
+pub use farm::{status_of, Farm, WorkerInfo};
+pub use grpc::{Auth, Service};
+
+use crate::scheduler::{Millis, Policy};
+use crate::store::{self, now_ms, Applied, CampaignStore, CommitFuture, Loaded, WriteSet};
+
+/// The service state shared by every request.
+pub struct Shared {
+    pub farm: Mutex<Farm>,
+    pub store: Arc<dyn CampaignStore>,
+    pub hash: String,
+    pub bundle: String,
+    pub campaign_name: String,
+    /// Turns true when nothing is left to run.
+    pub finished: watch::Sender<bool>,
+    /// Turns to the error when the store failed: the coordinator must stop.
+    pub broken: watch::Sender<Option<String>>,
+}
+
+impl Shared {
+    /// The state lock (a panic while holding it leaves the state as it was at the panic).
+    pub fn lock(&self) -> std::sync::MutexGuard<'_, Farm> {
+        self.farm.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queues the farm's changes (call with the lock held) and returns the commit to await.
+    fn queue(&self, farm: &mut Farm, mut w: WriteSet) -> CommitFuture {
+        farm.drain(&mut w);
+        let finished = farm.sched.finished();
+        if *self.finished.borrow() != finished {
+            self.finished.send_replace(finished);
+        }
+        self.store.commit_queued(w)
+    }
+
+    /// Waits for a queued commit; a failure marks the coordinator broken.
+    async fn committed(&self, fut: CommitFuture) -> Result<(), Status> {
+        fut.await.map_err(|e| {
+            self.broken.send_replace(Some(e.to_string()));
+            Status::from(ServiceError::Store(e))
+        })
+    }
+
+    /// Returns expired leases to the queue (run periodically).
+    pub async fn tick(&self) -> Result<(), Status> {
+        let fut = {
+            let mut f = self.lock();
+            f.sched.expire(now_ms());
+            self.queue(&mut f, WriteSet::default())
+        };
+        self.committed(fut).await
+    }
+
+    /// Handles the requests other processes left in the store (`wvbi retry --failed`).
+    pub async fn handle_requests(&self) -> Result<(), Status> {
+        let reqs = self
+            .store
+            .open_requests()
+            .await
+            .map_err(ServiceError::Store)?;
+        if reqs.is_empty() {
+            return Ok(());
+        }
+        let fut = {
+            let mut f = self.lock();
+            let mut w = WriteSet::default();
+            for r in reqs {
+                let outcome = match &r.kind {
+                    store::RequestKind::RetryFailed => {
+                        format!("{} jobs back in the queue", f.sched.retry_failed())
+                    }
+                    store::RequestKind::Unknown(other) => format!("unknown request `{other}`"),
+                };
+                tracing::info!("request {} ({}): {outcome}", r.id, r.kind.as_str());
+                w.requests_done.push((r.id, outcome));
+            }
+            self.queue(&mut f, w)
+        };
+        self.committed(fut).await
+    }
+
+    fn known_worker(f: &mut Farm, id: u64) -> Result<(), Status> {
+        match f.workers.get_mut(&id) {
+            Some(w) => {
+                w.last_seen = now_ms();
+                Ok(())
+            }
+            None => Err(ServiceError::UnknownWorker(id).into()),
+        }
+    }
+
+    /// Whether every worker seen within `recent_ms` has been told the campaign is complete.
+    pub fn workers_told(&self, recent_ms: Millis) -> bool {
+        self.lock().workers_told(now_ms(), recent_ms)
+    }
+
+    /// Jobs by state, as the scheduler holds them now.
+    pub fn counts(&self) -> store::StateCounts {
+        let c = self.lock().sched.counts();
+        store::StateCounts {
+            waiting: c[0],
+            ready: c[1],
+            leased: c[2],
+            done: c[3],
+            skipped: c[4],
+            failed: c[5],
+        }
+    }
+}
+
+/// TLS files for `serve`.
+pub struct Tls {
+    pub cert_pem: Vec<u8>,
+    pub key_pem: Vec<u8>,
+}
+
+/// A started coordinator.
+pub struct Running {
+    pub addr: SocketAddr,
+    pub shared: Arc<Shared>,
+    server: tokio::task::JoinHandle<Result<(), ServiceError>>,
+    ticks: tokio::task::JoinHandle<()>,
+    shutdown: watch::Sender<bool>,
+}
+
+impl Running {
+    /// Stops serving, waits for the server and for the store to commit what was queued (the store stays
+    /// open for the caller's last reads; close it after).
+    pub async fn stop(self) -> Result<(), ServiceError> {
+        self.shutdown.send_replace(true);
+        let r = self
+            .server
+            .await
+            .map_err(|e| ServiceError::Server(e.to_string()))?;
+        let _ = self.ticks.await;
+        self.shared.store.sync().await?;
+        r
+    }
+}
+
+/// The scheduler settings of a campaign.
+pub fn policy_of(campaign: &Campaign) -> Policy {
+    let p = &campaign.spec.policy;
+    Policy {
+        stop_at_first_accident: p.stop_at_first_accident,
+        lease_ms: (p.lease_s * 1000.0).round() as i64,
+        max_attempts: p.max_attempts.max(1),
+    }
+}
+
+/// Checks everything a coordinator needs of a campaign before any store is opened or created, so that a
+/// bad campaign writes nothing: it builds, its matrix expands, its modal model builds (workers build it
+/// from the same files).
+pub fn validate(src: &CampaignSources) -> Result<Campaign, ServiceError> {
+    let campaign = src
+        .build()
+        .map_err(|e| ServiceError::Campaign(e.to_string()))?;
+    store::expand(&campaign)?;
+    wvbi_core::job::campaign_modal_model(&campaign).map_err(ServiceError::Campaign)?;
+    Ok(campaign)
+}
+
+/// Applies a validated campaign to a store and loads it.
+pub async fn prepare(
+    store: &dyn CampaignStore,
+    src: &CampaignSources,
+    campaign: &Campaign,
+) -> Result<(Applied, Loaded), ServiceError> {
+    let applied = store.apply_campaign(src, campaign).await?;
+    let loaded = store.load().await?;
+    Ok((applied, loaded))
+}
+
+/// Builds and starts a coordinator.
+pub struct CoordinatorBuilder {
+    store: Arc<dyn CampaignStore>,
+    loaded: Loaded,
+    policy: Policy,
+    token: String,
+    tls: Option<Tls>,
+}
+
+impl CoordinatorBuilder {
+    /// A coordinator over `store`, whose campaign is `loaded`, with the campaign's `policy`.
+    pub fn new(store: Arc<dyn CampaignStore>, loaded: Loaded, policy: Policy) -> Self {
+        CoordinatorBuilder {
+            store,
+            loaded,
+            policy,
+            token: String::new(),
+            tls: None,
+        }
+    }
+
+    /// The bearer token every call must carry.
+    pub fn token(mut self, token: impl Into<String>) -> Self {
+        self.token = token.into();
+        self
+    }
+
+    /// Serve TLS with this certificate and key.
+    pub fn tls(mut self, tls: Option<Tls>) -> Self {
+        self.tls = tls;
+        self
+    }
+
+    /// Restores the scheduler, persists what the restore changed, and serves on `listener`.
+    pub async fn start(self, listener: tokio::net::TcpListener) -> Result<Running, ServiceError> {
+        let CoordinatorBuilder {
+            store,
+            loaded,
+            policy,
+            token,
+            tls,
+        } = self;
+        let hash = loaded.hash.clone();
+        let bundle = loaded.sources.to_bundle();
+        let campaign_name = loaded
+            .sources
+            .build()
+            .map(|c| c.spec.name)
+            .unwrap_or_default();
+        let mut farm = Farm::new(loaded, policy);
+        // Persist what the restore changed (void leases of a previous run, re-derived rungs).
+        let mut w = WriteSet::default();
+        farm.drain(&mut w);
+        let finished = farm.sched.finished();
+        store.commit(w).await?;
+        let shared = Arc::new(Shared {
+            farm: Mutex::new(farm),
+            store,
+            hash,
+            bundle,
+            campaign_name,
+            finished: watch::channel(finished).0,
+            broken: watch::channel(None).0,
+        });
+        let addr = listener
+            .local_addr()
+            .map_err(|e| transport("listener address", e))?;
+        let (shutdown_tx, shutdown_rx) = watch::channel(false);
+        let router = router(&shared, &token, tls).await?;
+        shared
+            .handle_requests()
+            .await
+            .map_err(|e| ServiceError::Server(e.message().to_string()))?;
+        let ticks = spawn_ticks(shared.clone(), shutdown_rx.clone());
+        let server = tokio::spawn(serve(router, listener, shutdown_rx));
+        Ok(Running {
+            addr,
+            shared,
+            server,
+            ticks,
+            shutdown: shutdown_tx,
+        })
+    }
+}
+
+fn transport(
+    what: &'static str,
+    e: impl std::error::Error + Send + Sync + 'static,
+) -> ServiceError {
+    ServiceError::Transport {
+        what,
+        source: Box::new(e),
+    }
+}
+
+/// The gRPC router: health, reflection and the coordinator behind the token check.
+async fn router(
+    shared: &Arc<Shared>,
+    token: &str,
+    tls: Option<Tls>,
+) -> Result<tonic::transport::server::Router, ServiceError> {
+    let svc = Service {
+        shared: shared.clone(),
+    };
+    let (health_reporter, health) = tonic_health::server::health_reporter();
+    health_reporter
+        .set_serving::<wvbi_proto::CoordinatorServer<Service>>()
+        .await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(wvbi_proto::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| transport("reflection service", e))?;
+    let mut builder = tonic::transport::Server::builder()
+        .tcp_nodelay(true)
+        .http2_keepalive_interval(Some(Duration::from_secs(30)));
+    if let Some(t) = tls {
+        let id = tonic::transport::Identity::from_pem(t.cert_pem, t.key_pem);
+        builder = builder
+            .tls_config(tonic::transport::ServerTlsConfig::new().identity(id))
+            .map_err(|e| transport("TLS certificate or key", e))?;
+    }
+    Ok(builder
+        .add_service(health)
+        .add_service(reflection)
+        .add_service(wvbi_proto::CoordinatorServer::with_interceptor(
+            svc,
+            Auth::new(token),
+        )))
+}
+
+/// Lease expiry every 0.5 s, requests from other processes every second.
+fn spawn_ticks(
+    shared: Arc<Shared>,
+    mut stop: watch::Receiver<bool>,
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut iv = tokio::time::interval(Duration::from_millis(500));
+        let mut n = 0u64;
+        loop {
+            tokio::select! {
+                _ = iv.tick() => {
+                    n += 1;
+                    if shared.tick().await.is_err() { break; }
+                    if n.is_multiple_of(2) && shared.handle_requests().await.is_err() { break; }
+                }
+                _ = stop.changed() => break,
+            }
+        }
+    })
+}
+
+async fn serve(
+    router: tonic::transport::server::Router,
+    listener: tokio::net::TcpListener,
+    mut shutdown: watch::Receiver<bool>,
+) -> Result<(), ServiceError> {
+    // Accepted connections get TCP_NODELAY (the builder's setting applies only to listeners it binds
+    // itself): without it, Nagle's algorithm and delayed ACKs add ~20-40 ms to every small response.
+    let incoming = futures_util::StreamExt::map(
+        tokio_stream::wrappers::TcpListenerStream::new(listener),
+        |conn| {
+            if let Ok(c) = &conn {
+                let _ = c.set_nodelay(true);
+            }
+            conn
+        },
+    );
+    router
+        .serve_with_incoming_shutdown(incoming, async move {
+            let _ = shutdown.wait_for(|v| *v).await;
+        })
+        .await
+        .map_err(|e| transport("gRPC server", e))
+}

@@ -1,0 +1,617 @@
+//! The SQLite store: WAL mode through sqlx, the schema by `migrations/` (applied at start-up and refused if
+//! an applied migration changed). Queries are checked at run time (no `query!` macros), so a fresh clone
+//! builds with no database. The schema is documented for users in `docs/store.md`.
+//!
+//! Durability: `journal_mode = WAL`, `synchronous = NORMAL`: a committed transaction survives a crash of
+//! the process (`kill -9`). Writes go through one connection in [`Writer`] (`sqlite_writer.rs`), which
+//! commits whatever has queued up in one transaction (group commit), so that many small reports cost one
+//! commit.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{ConnectOptions, Connection, QueryBuilder, Row, SqliteConnection, SqlitePool};
+use wvbi_core::config::{Campaign, CampaignSources};
+use wvbi_core::seeds::{road_record_seed, wind_record_seed};
+
+use super::writer::Writer;
+use super::*;
+
+/// The embedded migrations (`migrations/` at the workspace root).
+pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
+
+/// The default database of a campaign: `<name>.wvbi.sqlite` in the current directory.
+pub fn default_db(campaign_name: &str) -> PathBuf {
+    let safe: String = campaign_name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    PathBuf::from(format!("{safe}.wvbi.sqlite"))
+}
+
+/// Connection options. `cache_kib`: SQLite's page cache per connection.
+fn options(path: &Path, create: bool, cache_kib: u32) -> SqliteConnectOptions {
+    SqliteConnectOptions::new()
+        .filename(path)
+        .create_if_missing(create)
+        .journal_mode(SqliteJournalMode::Wal)
+        .synchronous(SqliteSynchronous::Normal)
+        .busy_timeout(Duration::from_secs(30))
+        .foreign_keys(true)
+        .pragma("cache_size", format!("-{cache_kib}"))
+        // Checkpoint the WAL every ~16 MiB rather than 4 MiB: job rows updated twice (leased, then
+        // done) between checkpoints are copied into the database once.
+        .pragma("wal_autocheckpoint", "4000")
+        .log_statements(log::LevelFilter::Off)
+}
+
+/// Takes the coordinator's exclusive lock on a database: an OS lock on `<db>.lock`, released when the
+/// process ends however it ends, so that two coordinators never serve the same campaign at once.
+fn lock(db: &Path) -> Result<std::fs::File, StoreError> {
+    let path = PathBuf::from(format!("{}.lock", db.display()));
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|source| StoreError::Io {
+            path: path.clone(),
+            what: "cannot open",
+            source,
+        })?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(StoreError::Locked(db.to_path_buf())),
+        Err(std::fs::TryLockError::Error(source)) => Err(StoreError::Io {
+            path,
+            what: "cannot lock",
+            source,
+        }),
+    }
+}
+
+/// A campaign store in one SQLite file.
+pub struct SqliteStore {
+    path: PathBuf,
+    pool: SqlitePool,
+    writer: Mutex<Option<Writer>>,
+    writer_task: tokio::sync::Mutex<Option<tokio::task::JoinHandle<()>>>,
+    /// The coordinator's exclusive lock on the database, held until the store is closed or dropped.
+    lock: Mutex<Option<std::fs::File>>,
+}
+
+impl SqliteStore {
+    /// Opens the database a coordinator serves from: takes its exclusive lock, creates the file if it
+    /// does not exist, applies the migrations and starts the writer.
+    pub async fn open_coordinator(path: &Path) -> Result<SqliteStore, StoreError> {
+        let lock = lock(path)?;
+        Self::open_inner(path, true, Some(lock)).await
+    }
+
+    /// Opens an existing database (for queries and requests); it must exist.
+    pub async fn open_existing(path: &Path) -> Result<SqliteStore, StoreError> {
+        if !path.exists() {
+            return Err(StoreError::NoDatabase(path.to_path_buf()));
+        }
+        Self::open_inner(path, false, None).await
+    }
+
+    async fn open_inner(
+        path: &Path,
+        create: bool,
+        lock: Option<std::fs::File>,
+    ) -> Result<SqliteStore, StoreError> {
+        let open_err = |source| StoreError::Open {
+            path: path.to_path_buf(),
+            source,
+        };
+        let pool = SqlitePoolOptions::new()
+            .max_connections(2)
+            .connect_with(options(path, create, 1024))
+            .await
+            .map_err(open_err)?;
+        MIGRATOR
+            .run(&pool)
+            .await
+            .map_err(|source| StoreError::Schema {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let conn = SqliteConnection::connect_with(&options(path, false, 1024))
+            .await
+            .map_err(open_err)?;
+        let (writer, task) = Writer::start(conn);
+        Ok(SqliteStore {
+            path: path.to_path_buf(),
+            pool,
+            writer: Mutex::new(Some(writer)),
+            writer_task: tokio::sync::Mutex::new(Some(task)),
+            lock: Mutex::new(lock),
+        })
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The connection pool, for tests that look at the tables themselves.
+    pub fn pool(&self) -> &SqlitePool {
+        &self.pool
+    }
+
+    fn writer(&self) -> Option<Writer> {
+        self.writer
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+
+    async fn scenario_keys(&self) -> Result<HashMap<i64, (ScenarioRow, ScenarioKey)>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT id, beta_deg, lane, u3s_m_s, vehicle, wind_group_mdeg, mirrored, track_mm FROM scenarios",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows
+            .iter()
+            .map(|r| {
+                let row = ScenarioRow {
+                    beta_deg: r.get(1),
+                    lane: r.get::<i64, _>(2) as u32,
+                    u3s: r.get(3),
+                    vehicle: r.get(4),
+                    wind_group_mdeg: r.get(5),
+                    mirrored: r.get(6),
+                    track_mm: r.get(7),
+                };
+                let key = ScenarioKey {
+                    scenario_id: r.get(0),
+                    beta_deg: row.beta_deg,
+                    lane: row.lane,
+                    u3s_m_s: row.u3s,
+                    vehicle: row.vehicle.clone(),
+                };
+                (key.scenario_id, (row, key))
+            })
+            .collect())
+    }
+
+    /// Ids of the scenarios a filter covers (the record is filtered by the caller).
+    async fn scenario_ids(
+        &self,
+        f: &Filter,
+    ) -> Result<HashMap<i64, (ScenarioRow, ScenarioKey)>, StoreError> {
+        let mut all = self.scenario_keys().await?;
+        all.retain(|_, (row, _)| {
+            Filter {
+                record: None,
+                ..f.clone()
+            }
+            .matches(row, 0)
+        });
+        Ok(all)
+    }
+}
+
+fn stored_max(r: &sqlx::sqlite::SqliteRow, i: usize) -> Option<StoredMax> {
+    let v: Option<f64> = r.get(i);
+    v.map(|value| StoredMax {
+        value,
+        t_s: r.get::<Option<f64>, _>(i + 1).unwrap_or(f64::NAN),
+        x_m: r.get::<Option<f64>, _>(i + 2).unwrap_or(f64::NAN),
+    })
+}
+
+#[async_trait::async_trait]
+impl CampaignStore for SqliteStore {
+    async fn apply_campaign(
+        &self,
+        src: &CampaignSources,
+        campaign: &Campaign,
+    ) -> Result<Applied, StoreError> {
+        let hash = src.content_hash();
+        let ex = expand(campaign)?;
+        let old = self.latest_spec().await?;
+        let outcome = match &old {
+            Some((h, _)) if *h == hash => return Ok(Applied::Unchanged),
+            Some((_, o)) => Applied::Extended(compare(o, src)?),
+            None => Applied::Created,
+        };
+        let mut tx = self.pool.begin().await?;
+        sqlx::query(
+            "INSERT INTO campaign_specs (name, hash, bundle, applied_ms) VALUES (?, ?, ?, ?) \
+             ON CONFLICT (hash) DO UPDATE SET applied_ms = excluded.applied_ms",
+        )
+        .bind(&campaign.spec.name)
+        .bind(&hash)
+        .bind(src.to_bundle())
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?;
+        for s in &ex.scenarios {
+            sqlx::query(
+                "INSERT INTO scenarios (beta_deg, lane, u3s_m_s, vehicle, wind_group_mdeg, mirrored, track_mm, records) \
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?) \
+                 ON CONFLICT (lane, beta_deg, u3s_m_s, vehicle) DO UPDATE SET records = max(records, excluded.records)",
+            )
+            .bind(s.beta_deg)
+            .bind(s.lane as i64)
+            .bind(s.u3s)
+            .bind(&s.vehicle)
+            .bind(s.wind_group_mdeg)
+            .bind(s.mirrored)
+            .bind(s.track_mm)
+            .bind(ex.records as i64)
+            .execute(&mut *tx)
+            .await?;
+        }
+        for sp in &ex.speeds {
+            sqlx::query(
+                "INSERT INTO speeds (value, unit, m_s, kmh) VALUES (?, ?, ?, ?) ON CONFLICT (unit, value) DO NOTHING",
+            )
+            .bind(sp.value)
+            .bind(ex.unit)
+            .bind(sp.m_s)
+            .bind(sp.kmh)
+            .execute(&mut *tx)
+            .await?;
+        }
+        // New chains: every (scenario, record) below the quota that has none yet, in record order.
+        let existing: Vec<(i64, i64)> = sqlx::query_as("SELECT scenario_id, record FROM chains")
+            .fetch_all(&mut *tx)
+            .await?;
+        let existing: std::collections::HashSet<(i64, i64)> = existing.into_iter().collect();
+        let sc_rows: Vec<(i64, f64, i64, i64)> = sqlx::query_as(
+            "SELECT id, u3s_m_s, wind_group_mdeg, track_mm FROM scenarios ORDER BY id",
+        )
+        .fetch_all(&mut *tx)
+        .await?;
+        let seed = campaign.spec.seed;
+        let mut new_chains = Vec::new();
+        for (id, u3s, g_mdeg, track_mm) in &sc_rows {
+            for r in 0..ex.records as i64 {
+                if !existing.contains(&(*id, r)) {
+                    let ws = wind_record_seed(seed, *g_mdeg as f64 / 1000.0, *u3s, r as u64);
+                    let rs = road_record_seed(seed, r as u64, *track_mm as f64 / 1000.0);
+                    new_chains.push((*id, r, ws as i64, rs as i64));
+                }
+            }
+        }
+        for chunk in new_chains.chunks(5000) {
+            let mut q = QueryBuilder::new(
+                "INSERT INTO chains (scenario_id, record, wind_seed, road_seed) ",
+            );
+            q.push_values(chunk, |mut b, c| {
+                b.push_bind(c.0)
+                    .push_bind(c.1)
+                    .push_bind(c.2)
+                    .push_bind(c.3);
+            });
+            q.build().execute(&mut *tx).await?;
+        }
+        // Jobs: the cross product of chains and speeds. Their first state is what the scheduler will
+        // derive (the lowest rung ready when ladders stop at the first accident, every rung otherwise),
+        // so that starting the coordinator rewrites nothing.
+        sqlx::query(
+            "INSERT INTO jobs (chain_id, speed_id, state, updated_ms) \
+             SELECT c.id, s.id, CASE WHEN ?2 OR s.value = (SELECT min(value) FROM speeds) THEN 'ready' ELSE 'waiting' END, ?1 \
+             FROM chains c CROSS JOIN speeds s \
+             WHERE NOT EXISTS (SELECT 1 FROM jobs j WHERE j.chain_id = c.id AND j.speed_id = s.id)",
+        )
+        .bind(now_ms())
+        .bind(!campaign.spec.policy.stop_at_first_accident)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(outcome)
+    }
+
+    async fn latest_spec(&self) -> Result<Option<(String, CampaignSources)>, StoreError> {
+        let row =
+            sqlx::query("SELECT hash, bundle FROM campaign_specs ORDER BY version DESC LIMIT 1")
+                .fetch_optional(&self.pool)
+                .await?;
+        match row {
+            None => Ok(None),
+            Some(r) => {
+                let hash: String = r.get(0);
+                let bundle: String = r.get(1);
+                Ok(Some((hash, CampaignSources::from_bundle(&bundle)?)))
+            }
+        }
+    }
+
+    async fn load(&self) -> Result<Loaded, StoreError> {
+        super::sqlite_load::load(self).await
+    }
+
+    fn commit_queued(&self, w: WriteSet) -> CommitFuture {
+        match self.writer() {
+            Some(writer) => Box::pin(writer.commit_queued(w)),
+            None => {
+                Box::pin(async { Err(StoreError::WriterStopped("the store is closed".into())) })
+            }
+        }
+    }
+
+    async fn sync(&self) -> Result<(), StoreError> {
+        match self.writer() {
+            Some(writer) => writer.barrier().await,
+            None => Ok(()),
+        }
+    }
+
+    async fn open_requests(&self) -> Result<Vec<StoreRequest>, StoreError> {
+        let rows: Vec<(i64, String)> =
+            sqlx::query_as("SELECT id, kind FROM requests WHERE done_ms IS NULL ORDER BY id")
+                .fetch_all(&self.pool)
+                .await?;
+        Ok(rows
+            .into_iter()
+            .map(|(id, kind)| StoreRequest {
+                id,
+                kind: RequestKind::parse(&kind),
+            })
+            .collect())
+    }
+
+    async fn request_retry_failed(&self) -> Result<Option<RetryRequest>, StoreError> {
+        let n: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'failed'")
+            .fetch_one(&self.pool)
+            .await?;
+        if n == 0 {
+            return Ok(None);
+        }
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO requests (kind, created_ms) VALUES (?, ?) RETURNING id",
+        )
+        .bind(RequestKind::RetryFailed.as_str())
+        .bind(now_ms())
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(Some(RetryRequest {
+            id,
+            failed: n as u64,
+        }))
+    }
+
+    async fn request_outcome(&self, id: i64) -> Result<Option<String>, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT outcome FROM requests WHERE id = ? AND done_ms IS NOT NULL")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?,
+        )
+    }
+
+    async fn state_counts(&self) -> Result<StateCounts, StoreError> {
+        let rows: Vec<(String, i64)> =
+            sqlx::query_as("SELECT state, count(*) FROM jobs GROUP BY state")
+                .fetch_all(&self.pool)
+                .await?;
+        let mut c = StateCounts::default();
+        for (s, n) in rows {
+            c.add(JobStatus::try_from(s.as_str())?, n as usize);
+        }
+        Ok(c)
+    }
+
+    async fn status(&self, now: i64) -> Result<Status, StoreError> {
+        super::sqlite_load::status(self, now).await
+    }
+
+    async fn decided(&self) -> Result<Decided, StoreError> {
+        let (chains, decided): (i64, i64) = sqlx::query_as(
+            "SELECT (SELECT count(*) FROM chains), (SELECT count(*) FROM critical_speeds)",
+        )
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(Decided {
+            chains: chains as u64,
+            decided: decided as u64,
+        })
+    }
+
+    async fn results(&self, f: &Filter) -> Result<Vec<ResultRecord>, StoreError> {
+        let sc = self.scenario_ids(f).await?;
+        let rows = sqlx::query(
+            "SELECT j.id, c.scenario_id, c.record, sp.value, sp.unit, sp.kmh, \
+             r.eta_o, r.eta_o_t_s, r.eta_o_x_m, r.eta_s, r.eta_s_t_s, r.eta_s_x_m, r.eta_y, r.eta_y_t_s, \
+             r.eta_y_x_m, r.eta_g, r.eta_g_t_s, r.eta_g_x_m, r.governing, r.steps, r.attempt, r.worker_id, \
+             r.wall_time_ms, r.solver_version, r.wind_seed, r.road_seed \
+             FROM results r JOIN jobs j ON j.id = r.job_id JOIN chains c ON c.id = j.chain_id \
+             JOIN speeds sp ON sp.id = j.speed_id ORDER BY c.scenario_id, c.record, sp.value",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::new();
+        for r in &rows {
+            let Some((_, key)) = sc.get(&r.get::<i64, _>(1)) else {
+                continue;
+            };
+            let record = r.get::<i64, _>(2) as u64;
+            if f.record.is_some_and(|x| x != record) {
+                continue;
+            }
+            let governing = r
+                .get::<Option<String>, _>(18)
+                .map(|g| Governing::parse(&g))
+                .transpose()?;
+            let job_id = r.get::<i64, _>(0) as u64;
+            out.push(ResultRecord {
+                job_id,
+                scenario: key.clone(),
+                record,
+                speed: r.get(3),
+                speed_unit: r.get(4),
+                speed_kmh: r.get(5),
+                result: ResultRow {
+                    job_id,
+                    attempt: r.get::<i64, _>(20) as u32,
+                    eta: [
+                        stored_max(r, 6),
+                        stored_max(r, 9),
+                        stored_max(r, 12),
+                        stored_max(r, 15),
+                    ],
+                    governing,
+                    steps: r.get::<i64, _>(19) as u64,
+                    solver_version: r.get(23),
+                    worker_id: r.get::<i64, _>(21) as u64,
+                    wall_time_ms: r.get::<i64, _>(22) as u64,
+                    // Seeds are unsigned 64-bit; the store keeps their two's-complement bits.
+                    wind_seed: r.get::<i64, _>(24) as u64,
+                    road_seed: r.get::<i64, _>(25) as u64,
+                },
+            });
+        }
+        Ok(out)
+    }
+
+    async fn critical_speeds(&self, f: &Filter) -> Result<Vec<CriticalRecord>, StoreError> {
+        let sc = self.scenario_ids(f).await?;
+        let rows: Vec<(i64, i64, f64, f64, bool, Option<f64>)> = sqlx::query_as(
+            "SELECT c.scenario_id, c.record, v.vc_kmh, v.vc_m_s, v.censored, v.first_accident_kmh \
+             FROM critical_speeds v JOIN chains c ON c.id = v.chain_id ORDER BY c.scenario_id, c.record",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows
+            .into_iter()
+            .filter_map(|(s, record, kmh, m_s, censored, first)| {
+                let (_, key) = sc.get(&s)?;
+                let record = record as u64;
+                if f.record.is_some_and(|x| x != record) {
+                    return None;
+                }
+                Some(CriticalRecord {
+                    scenario: key.clone(),
+                    record,
+                    value: CriticalValue {
+                        m_s,
+                        kmh,
+                        censored,
+                        first_accident_kmh: first,
+                    },
+                })
+            })
+            .collect())
+    }
+
+    async fn failed(&self) -> Result<Vec<FailedJob>, StoreError> {
+        let sc = self.scenario_keys().await?;
+        let rows: Vec<(i64, i64, i64, f64, String, i64, Option<String>)> = sqlx::query_as(
+            "SELECT j.id, c.scenario_id, c.record, sp.value, sp.unit, j.attempts, j.last_error \
+             FROM jobs j JOIN chains c ON c.id = j.chain_id JOIN speeds sp ON sp.id = j.speed_id \
+             WHERE j.state = 'failed' ORDER BY j.id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(|(id, s, record, speed, unit, attempts, error)| {
+                let (_, key) = sc
+                    .get(&s)
+                    .ok_or_else(|| StoreError::Corrupt(format!("job {id}: no scenario {s}")))?;
+                Ok(FailedJob {
+                    job_id: id as u64,
+                    scenario: key.clone(),
+                    record: record as u64,
+                    speed,
+                    speed_unit: unit,
+                    attempts: attempts as u32,
+                    error,
+                })
+            })
+            .collect()
+    }
+
+    async fn job_for_replay(&self, id: u64) -> Result<ReplayJob, StoreError> {
+        let (_, sources) = self.latest_spec().await?.ok_or(StoreError::NoCampaign)?;
+        let row = sqlx::query(
+            "SELECT s.beta_deg, s.lane, s.u3s_m_s, s.vehicle, s.wind_group_mdeg, s.mirrored, s.track_mm, \
+             c.record, sp.m_s, c.wind_seed, c.road_seed, r.job_id, \
+             r.eta_o, r.eta_o_t_s, r.eta_o_x_m, r.eta_s, r.eta_s_t_s, r.eta_s_x_m, \
+             r.eta_y, r.eta_y_t_s, r.eta_y_x_m, r.eta_g, r.eta_g_t_s, r.eta_g_x_m \
+             FROM jobs j JOIN chains c ON c.id = j.chain_id \
+             JOIN scenarios s ON s.id = c.scenario_id JOIN speeds sp ON sp.id = j.speed_id \
+             LEFT JOIN results r ON r.job_id = j.id WHERE j.id = ?",
+        )
+        .bind(id as i64)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(r) = row else {
+            let n: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs")
+                .fetch_one(&self.pool)
+                .await?;
+            return Err(StoreError::NoSuchJob { id, jobs: n as u64 });
+        };
+        let has_result = r.get::<Option<i64>, _>(11).is_some();
+        Ok(ReplayJob {
+            sources,
+            scenario: ScenarioRow {
+                beta_deg: r.get(0),
+                lane: r.get::<i64, _>(1) as u32,
+                u3s: r.get(2),
+                vehicle: r.get(3),
+                wind_group_mdeg: r.get(4),
+                mirrored: r.get(5),
+                track_mm: r.get(6),
+            },
+            record: r.get::<i64, _>(7) as u64,
+            speed_m_s: r.get(8),
+            wind_seed: r.get::<i64, _>(9) as u64,
+            road_seed: r.get::<i64, _>(10) as u64,
+            stored: has_result.then(|| {
+                [
+                    stored_max(&r, 12),
+                    stored_max(&r, 15),
+                    stored_max(&r, 18),
+                    stored_max(&r, 21),
+                ]
+            }),
+        })
+    }
+
+    async fn backup(&self, out: &Path) -> Result<(), StoreError> {
+        if out.exists() {
+            return Err(StoreError::Io {
+                path: out.to_path_buf(),
+                what: "exists; choose a new file",
+                source: std::io::Error::from(std::io::ErrorKind::AlreadyExists),
+            });
+        }
+        let tmp = out.with_extension("partial");
+        let _ = std::fs::remove_file(&tmp);
+        sqlx::query("VACUUM INTO ?")
+            .bind(tmp.display().to_string())
+            .execute(&self.pool)
+            .await?;
+        std::fs::rename(&tmp, out).map_err(|source| StoreError::Io {
+            path: out.to_path_buf(),
+            what: "cannot write",
+            source,
+        })?;
+        Ok(())
+    }
+
+    async fn close(&self) {
+        // Dropping the last writer handle ends the writer task once it has committed what was queued.
+        drop(self.writer.lock().unwrap_or_else(|e| e.into_inner()).take());
+        if let Some(task) = self.writer_task.lock().await.take() {
+            let _ = task.await;
+        }
+        // Closing the last connection checkpoints the write-ahead log into the database file.
+        self.pool.close().await;
+        drop(self.lock.lock().unwrap_or_else(|e| e.into_inner()).take());
+    }
+}

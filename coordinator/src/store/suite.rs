@@ -1,0 +1,456 @@
+//! The test suite every [`CampaignStore`] must pass (quickwit's metastore test-suite habit): each check is
+//! an async function over `&dyn CampaignStore`, and [`store_test_suite!`] turns them into tests for one
+//! implementation. A new store is proven by one more macro line at the bottom of this file.
+
+use wvbi_core::config::{Campaign, CampaignSources};
+use wvbi_core::seeds::{road_record_seed, wind_record_seed};
+
+use super::*;
+
+/// The embedded paper campaign with a small matrix: Lane 1 at 70° and Lane 4 at 110°, one gust, vehicle 1,
+/// three speeds (20, 30, 40 mph), `records` records, ladders stopped at the first accident.
+pub(super) fn sources(records: u64) -> CampaignSources {
+    let mut src = CampaignSources::embedded_paper();
+    let head = src
+        .campaign_text
+        .split("[matrix]")
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    src.campaign_text = format!(
+        "{head}[matrix]\ncases = [{{ lane = 1, beta_deg = [70] }}, {{ lane = 4, beta_deg = [110] }}]\n\
+         gusts_m_s = [28.16]\nvehicles = [\"vehicle1\"]\n\
+         speeds = {{ from = 20, to = 40, step = 10, unit = \"mph\" }}\nrecords = {records}\n\n\
+         [policy]\nstop_at_first_accident = true\nlease_s = 1\nmax_attempts = 3\n"
+    );
+    src
+}
+
+fn campaign(src: &CampaignSources) -> Campaign {
+    src.build().expect("the test campaign builds")
+}
+
+async fn applied(s: &dyn CampaignStore, records: u64) -> (CampaignSources, Campaign) {
+    let src = sources(records);
+    let c = campaign(&src);
+    s.apply_campaign(&src, &c).await.expect("apply");
+    (src, c)
+}
+
+fn max(value: f64) -> Option<StoredMax> {
+    Some(StoredMax {
+        value,
+        t_s: 12.5,
+        x_m: 101.25,
+    })
+}
+
+fn result(job_id: u64, eta_g: f64, worker_id: u64) -> ResultRow {
+    ResultRow {
+        job_id,
+        attempt: 1,
+        eta: [max(0.25), max(0.5), max(eta_g), max(eta_g)],
+        governing: Some(Governing::Yawing),
+        steps: 7101,
+        solver_version: "test".into(),
+        worker_id,
+        wall_time_ms: 30,
+        wind_seed: u64::MAX - 1,
+        road_seed: 1 << 63,
+    }
+}
+
+fn update(id: u64, status: JobStatus) -> JobUpdate {
+    JobUpdate {
+        id,
+        status,
+        attempts: Some(1),
+        owner: None,
+        deadline_ms: None,
+        error: None,
+    }
+}
+
+fn worker(id: u64) -> WorkerRow {
+    WorkerRow {
+        id,
+        name: format!("w{id}"),
+        hostname: "host".into(),
+        threads: 2,
+        cache_mb: 512,
+        solver_version: "test".into(),
+        cpu_features: "avx2".into(),
+    }
+}
+
+/// A new campaign is created once, recognised unchanged after, and extended by more records; its rows
+/// follow the matrix, with seeds that are pure functions of the values.
+pub(super) async fn creates_recognises_and_extends(s: &dyn CampaignStore) {
+    let src = sources(2);
+    let c = campaign(&src);
+    assert!(matches!(s.load().await, Err(StoreError::NoCampaign)));
+    assert_eq!(
+        s.apply_campaign(&src, &c).await.ok(),
+        Some(Applied::Created)
+    );
+    assert_eq!(
+        s.apply_campaign(&src, &c).await.ok(),
+        Some(Applied::Unchanged)
+    );
+    let l = s.load().await.expect("load");
+    assert_eq!(l.hash, src.content_hash());
+    assert_eq!(l.scenarios.len(), 2);
+    assert_eq!(l.chains.len(), 4);
+    assert_eq!(l.speeds.len(), 3);
+    assert_eq!(l.unit, "mph");
+    assert_eq!(l.jobs.len(), 12);
+    let values: Vec<f64> = l.speeds.iter().map(|s| s.1.value).collect();
+    assert_eq!(values, [20.0, 30.0, 40.0]);
+    // Chains in (scenario, record) order; jobs in (chain, rung) order; the lowest rung ready.
+    assert_eq!(l.jobs[0], (0, 0));
+    assert_eq!(l.jobs[4], (1, 1));
+    let counts = s.state_counts().await.expect("counts");
+    assert_eq!((counts.ready, counts.waiting, counts.open()), (4, 8, 12));
+    for ch in &l.chains {
+        let sc = &l.scenarios[ch.scenario as usize].row;
+        assert_eq!(
+            sc.wind_group_mdeg, 110_000,
+            "70° in Lane 1 shares 110°'s records"
+        );
+        assert_eq!(
+            ch.wind_seed,
+            wind_record_seed(c.spec.seed, 110.0, 28.16, ch.record)
+        );
+        assert_eq!(
+            ch.road_seed,
+            road_record_seed(c.spec.seed, ch.record, sc.track_mm as f64 / 1000.0)
+        );
+    }
+    let more = sources(3);
+    let applied = s
+        .apply_campaign(&more, &campaign(&more))
+        .await
+        .expect("extend");
+    assert_eq!(applied, Applied::Extended(vec!["records 2 → 3".into()]));
+    let l = s.load().await.expect("load");
+    assert_eq!((l.chains.len(), l.jobs.len()), (6, 18));
+    assert_eq!(l.chains[4].record, 2);
+    assert_eq!(l.scenarios[1].records, 3);
+    assert_eq!(s.decided().await.expect("decided").chains, 6);
+}
+
+/// A change that would alter computed results is refused with its list, and nothing is written.
+pub(super) async fn refuses_changes_and_writes_nothing(s: &dyn CampaignStore) {
+    let (src, _) = applied(s, 2).await;
+    let mut bad = src.clone();
+    bad.campaign_text = bad.campaign_text.replace("seed = 20260101", "seed = 7");
+    let err = s
+        .apply_campaign(&bad, &campaign(&bad))
+        .await
+        .expect_err("a new seed is refused");
+    let StoreError::CampaignChanged { changes, .. } = &err else {
+        panic!("{err}")
+    };
+    assert_eq!(changes, &["seed: 20260101 → 7".to_string()]);
+    assert_eq!(
+        s.latest_spec().await.expect("spec").map(|x| x.0),
+        Some(src.content_hash())
+    );
+    assert_eq!(s.load().await.expect("load").jobs.len(), 12);
+}
+
+/// Write sets: job states, one result per job (the first stays), V_c written and withdrawn, workers
+/// and their counts; the typed reads return what was written, bit for bit.
+pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
+    applied(s, 2).await;
+    let mut w = WriteSet {
+        workers: vec![worker(1)],
+        ..Default::default()
+    };
+    w.jobs.push(JobUpdate {
+        owner: Some(1),
+        deadline_ms: Some(5_000),
+        ..update(1, JobStatus::Leased)
+    });
+    w.jobs.push(update(4, JobStatus::Done));
+    w.jobs.push(update(5, JobStatus::Ready));
+    w.jobs.push(JobUpdate {
+        attempts: Some(3),
+        error: Some("solver: not positive definite".into()),
+        ..update(7, JobStatus::Failed)
+    });
+    w.results.push(result(4, 0.75, 1));
+    w.critical.push(CriticalRow {
+        chain_id: 2,
+        value: Some(CriticalValue {
+            m_s: 0.0,
+            kmh: 0.0,
+            censored: false,
+            first_accident_kmh: Some(32.18688),
+        }),
+    });
+    w.critical.push(CriticalRow {
+        chain_id: 3,
+        value: Some(CriticalValue {
+            m_s: 17.8816,
+            kmh: 64.37376,
+            censored: true,
+            first_accident_kmh: None,
+        }),
+    });
+    w.seen.push(WorkerSeen {
+        id: 1,
+        at_ms: now_ms(),
+        results: 1,
+    });
+    s.commit(w).await.expect("commit");
+    // A second result for the same job, and a withdrawn V_c.
+    let again = WriteSet {
+        results: vec![result(4, 9.0, 2)],
+        critical: vec![CriticalRow {
+            chain_id: 3,
+            value: None,
+        }],
+        ..Default::default()
+    };
+    s.commit(again).await.expect("commit");
+
+    let l = s.load().await.expect("load");
+    assert_eq!(l.job_states[0], JobStatus::Leased);
+    assert_eq!(l.job_states[3], JobStatus::Done);
+    assert_eq!(l.job_states[6], JobStatus::Failed);
+    assert_eq!(l.critical.len(), 1);
+    assert_eq!(l.critical.get(&1), Some(&(0.0, false)));
+    assert_eq!(l.max_worker_id, 1);
+    let known: Vec<(u64, JobStatus, u32, Option<f64>)> = l
+        .known
+        .iter()
+        .map(|k| (k.id, k.status, k.attempts, k.eta_g))
+        .collect();
+    assert_eq!(
+        known,
+        [
+            (1, JobStatus::Leased, 1, None),
+            (4, JobStatus::Done, 1, Some(0.75)),
+            (5, JobStatus::Ready, 1, None),
+            (7, JobStatus::Failed, 3, None),
+        ]
+    );
+    assert_eq!(
+        l.known[3].last_error.as_deref(),
+        Some("solver: not positive definite")
+    );
+
+    let rs = s.results(&Filter::default()).await.expect("results");
+    assert_eq!(rs.len(), 1);
+    let r = &rs[0];
+    assert_eq!(
+        r.result,
+        result(4, 0.75, 1),
+        "the first result stays, bit for bit"
+    );
+    assert_eq!((r.record, r.speed, r.speed_unit.as_str()), (1, 20.0, "mph"));
+    assert_eq!((r.scenario.beta_deg, r.scenario.lane), (70.0, 1));
+    let vc = s.critical_speeds(&Filter::default()).await.expect("V_c");
+    assert_eq!(vc.len(), 1);
+    assert_eq!(
+        (vc[0].record, vc[0].value.first_accident_kmh),
+        (1, Some(32.18688))
+    );
+    let failed = s.failed().await.expect("failed");
+    assert_eq!(failed.len(), 1);
+    assert_eq!(
+        (failed[0].job_id, failed[0].attempts, failed[0].speed),
+        (7, 3, 20.0)
+    );
+    assert_eq!(failed[0].scenario.lane, 4);
+
+    let st = s.status(now_ms()).await.expect("status");
+    assert_eq!(
+        (
+            st.jobs.done,
+            st.jobs.leased,
+            st.jobs.failed,
+            st.jobs.ready,
+            st.jobs.waiting
+        ),
+        (1, 1, 1, 2, 7)
+    );
+    assert!(!st.complete);
+    assert_eq!(st.scenarios.len(), 2);
+    assert_eq!(
+        (
+            st.scenarios[0].jobs_done,
+            st.scenarios[0].records_decided,
+            st.scenarios[1].jobs_failed
+        ),
+        (1, 1, 1)
+    );
+    assert_eq!((st.workers.len(), st.workers[0].results), (1, 1));
+    assert!(st.results_per_s_last_minute > 0.0 && st.eta_s.is_some());
+    assert_eq!(
+        s.decided().await.expect("decided"),
+        Decided {
+            chains: 4,
+            decided: 1
+        }
+    );
+}
+
+/// Filters select by scenario values and record.
+pub(super) async fn filters_select(s: &dyn CampaignStore) {
+    applied(s, 2).await;
+    let w = WriteSet {
+        jobs: (1..=12).map(|id| update(id, JobStatus::Done)).collect(),
+        results: (1..=12).map(|id| result(id, 0.5, 1)).collect(),
+        workers: vec![worker(1)],
+        ..Default::default()
+    };
+    s.commit(w).await.expect("commit");
+    let count = |f: Filter| async move { s.results(&f).await.expect("results").len() };
+    assert_eq!(count(Filter::default()).await, 12);
+    let lane4 = Filter {
+        lane: Some(4),
+        ..Default::default()
+    };
+    assert_eq!(count(lane4.clone()).await, 6);
+    let beta = Filter {
+        beta: Some(110.0),
+        record: Some(1),
+        ..Default::default()
+    };
+    assert_eq!(count(beta).await, 3);
+    let none = Filter {
+        gust: Some(28.2),
+        ..Default::default()
+    };
+    assert_eq!(count(none).await, 0);
+    // Ordered by scenario, record, speed.
+    let rs = s.results(&lane4).await.expect("results");
+    let order: Vec<(u64, f64)> = rs.iter().map(|r| (r.record, r.speed)).collect();
+    assert_eq!(
+        order,
+        [
+            (0, 20.0),
+            (0, 30.0),
+            (0, 40.0),
+            (1, 20.0),
+            (1, 30.0),
+            (1, 40.0)
+        ]
+    );
+    assert!(rs.iter().all(|r| r.scenario.beta_deg == 110.0));
+}
+
+/// Requests: recorded only when there is something to retry, listed until handled, then answered.
+pub(super) async fn requests_round_trip(s: &dyn CampaignStore) {
+    applied(s, 2).await;
+    assert_eq!(s.request_retry_failed().await.expect("request"), None);
+    s.commit(WriteSet {
+        jobs: vec![update(1, JobStatus::Failed), update(2, JobStatus::Failed)],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    let r = s
+        .request_retry_failed()
+        .await
+        .expect("request")
+        .expect("two failed jobs");
+    assert_eq!(r.failed, 2);
+    let open = s.open_requests().await.expect("open");
+    assert_eq!(open.len(), 1);
+    assert_eq!(
+        (open[0].id, &open[0].kind),
+        (r.id, &RequestKind::RetryFailed)
+    );
+    assert_eq!(s.request_outcome(r.id).await.expect("outcome"), None);
+    s.commit(WriteSet {
+        requests_done: vec![(r.id, "2 jobs back in the queue".into())],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    assert!(s.open_requests().await.expect("open").is_empty());
+    assert_eq!(
+        s.request_outcome(r.id).await.expect("outcome").as_deref(),
+        Some("2 jobs back in the queue")
+    );
+}
+
+/// A job to replay carries its scenario, seeds, speed and, once it has one, its stored result.
+pub(super) async fn replays_a_job(s: &dyn CampaignStore) {
+    let (src, _) = applied(s, 2).await;
+    let l = s.load().await.expect("load");
+    let j = s.job_for_replay(5).await.expect("job 5");
+    assert_eq!(j.sources.content_hash(), src.content_hash());
+    let (chain, rung) = l.jobs[4];
+    let ch = l.chains[chain as usize];
+    assert_eq!(
+        (j.record, j.wind_seed, j.road_seed),
+        (ch.record, ch.wind_seed, ch.road_seed)
+    );
+    assert_eq!(
+        j.speed_m_s.to_bits(),
+        l.speeds[rung as usize].1.m_s.to_bits()
+    );
+    assert_eq!(j.scenario, l.scenarios[ch.scenario as usize].row);
+    assert!(j.stored.is_none());
+    s.commit(WriteSet {
+        jobs: vec![update(5, JobStatus::Done)],
+        results: vec![result(5, 1.25, 1)],
+        workers: vec![worker(1)],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    let j = s.job_for_replay(5).await.expect("job 5");
+    assert_eq!(j.stored.map(|m| m[3]), Some(max(1.25)));
+    assert!(matches!(
+        s.job_for_replay(99).await,
+        Err(StoreError::NoSuchJob { id: 99, jobs: 12 })
+    ));
+}
+
+/// Turns the checks above into `#[tokio::test]`s for one store; `$make` is an async expression giving
+/// `(store, guard)`, the guard kept alive for the test (e.g. a temporary directory).
+macro_rules! store_test_suite {
+    ($name:ident, $make:expr) => {
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+            store_test_suite!(@tests $make;
+                creates_recognises_and_extends,
+                refuses_changes_and_writes_nothing,
+                writes_and_reads_back,
+                filters_select,
+                requests_round_trip,
+                replays_a_job);
+        }
+    };
+    (@tests $make:expr; $($t:ident),*) => {
+        $(
+            #[tokio::test]
+            async fn $t() {
+                let (store, _guard) = $make;
+                super::$t(&*store).await;
+                store.close().await;
+            }
+        )*
+    };
+}
+
+store_test_suite!(sqlite, {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = SqliteStore::open_coordinator(&dir.path().join("t.wvbi.sqlite"))
+        .await
+        .expect("open");
+    (Box::new(s) as Box<dyn CampaignStore>, Some(dir))
+});
+
+store_test_suite!(memory, {
+    (
+        Box::new(MemoryStore::new()) as Box<dyn CampaignStore>,
+        None::<tempfile::TempDir>,
+    )
+});

@@ -1,0 +1,507 @@
+//! The store's typed records: what goes in (write sets, the campaign's rows) and what comes out (status,
+//! results, critical speeds, failed jobs, a job to replay). Every store speaks these, whatever its tables.
+
+use std::collections::HashMap;
+
+use serde::Serialize;
+use wvbi_core::config::CampaignSources;
+
+use super::StoreError;
+
+/// What applying a campaign to a store did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Applied {
+    Created,
+    Unchanged,
+    /// The campaign was extended; the list says how.
+    Extended(Vec<String>),
+}
+
+/// A scenario as expanded from the campaign (one cell of the matrix).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioRow {
+    pub beta_deg: f64,
+    pub lane: u32,
+    pub u3s: f64,
+    pub vehicle: String,
+    /// The angle its wind records are generated for, millidegrees (β, or 180° − β when shared).
+    pub wind_group_mdeg: i64,
+    pub mirrored: bool,
+    /// The vehicle's wheel-track distance, mm (keys its road records).
+    pub track_mm: i64,
+}
+
+/// A rung of the speed ladder.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedRow {
+    /// In the ladder's unit.
+    pub value: f64,
+    pub m_s: f64,
+    pub kmh: f64,
+}
+
+/// A stored scenario.
+#[derive(Debug, Clone)]
+pub struct StoredScenario {
+    pub id: i64,
+    pub row: ScenarioRow,
+    /// The scenario's record quota.
+    pub records: u64,
+}
+
+/// A ladder chain (scenario, record) with its seeds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChainRow {
+    /// Index into [`Loaded::scenarios`].
+    pub scenario: u32,
+    pub record: u64,
+    pub wind_seed: u64,
+    pub road_seed: u64,
+}
+
+/// The stored state of a job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatus {
+    /// Its ladder has not reached it.
+    Waiting,
+    Ready,
+    Leased,
+    Done,
+    /// Its ladder stopped below it.
+    Skipped,
+    /// Parked after the attempt cap, with its error.
+    Failed,
+}
+
+impl JobStatus {
+    /// Every state, in code order.
+    pub const ALL: [JobStatus; 6] = [
+        JobStatus::Waiting,
+        JobStatus::Ready,
+        JobStatus::Leased,
+        JobStatus::Done,
+        JobStatus::Skipped,
+        JobStatus::Failed,
+    ];
+
+    /// The name the store keeps.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Waiting => "waiting",
+            JobStatus::Ready => "ready",
+            JobStatus::Leased => "leased",
+            JobStatus::Done => "done",
+            JobStatus::Skipped => "skipped",
+            JobStatus::Failed => "failed",
+        }
+    }
+}
+
+impl TryFrom<&str> for JobStatus {
+    type Error = StoreError;
+    fn try_from(s: &str) -> Result<Self, StoreError> {
+        JobStatus::ALL
+            .into_iter()
+            .find(|x| x.as_str() == s)
+            .ok_or_else(|| StoreError::Corrupt(format!("unknown job state `{s}`")))
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Jobs by state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StateCounts {
+    pub waiting: usize,
+    pub ready: usize,
+    pub leased: usize,
+    pub done: usize,
+    pub skipped: usize,
+    pub failed: usize,
+}
+
+impl StateCounts {
+    /// Jobs that may still run: waiting, ready or leased.
+    pub fn open(&self) -> usize {
+        self.waiting + self.ready + self.leased
+    }
+
+    /// Jobs finished one way or another: done or failed.
+    pub fn finished(&self) -> usize {
+        self.done + self.failed
+    }
+
+    /// Adds one job in state `s`.
+    pub fn add(&mut self, s: JobStatus, n: usize) {
+        match s {
+            JobStatus::Waiting => self.waiting += n,
+            JobStatus::Ready => self.ready += n,
+            JobStatus::Leased => self.leased += n,
+            JobStatus::Done => self.done += n,
+            JobStatus::Skipped => self.skipped += n,
+            JobStatus::Failed => self.failed += n,
+        }
+    }
+}
+
+/// A job whose state matters for a restart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnownJob {
+    pub id: u64,
+    pub status: JobStatus,
+    pub attempts: u32,
+    pub last_error: Option<String>,
+    /// η_G of its result, if it has one.
+    pub eta_g: Option<f64>,
+}
+
+/// The campaign as the store holds it, for the scheduler and the service.
+#[derive(Debug)]
+pub struct Loaded {
+    pub sources: CampaignSources,
+    pub hash: String,
+    /// Scenario rows by id − 1.
+    pub scenarios: Vec<StoredScenario>,
+    /// By chain id − 1.
+    pub chains: Vec<ChainRow>,
+    /// Speeds ascending: (speed id, row).
+    pub speeds: Vec<(i64, SpeedRow)>,
+    /// The ladder's unit (`mph`, `kmh` or `m_s`).
+    pub unit: String,
+    /// Per job id − 1: (chain index, rung).
+    pub jobs: Vec<(u32, u16)>,
+    /// Per job id − 1: the stored state.
+    pub job_states: Vec<JobStatus>,
+    /// Stored V_c by chain index: (V_c m/s, censored).
+    pub critical: HashMap<u32, (f64, bool)>,
+    /// Jobs whose state matters for a restart.
+    pub known: Vec<KnownJob>,
+    pub max_worker_id: u64,
+}
+
+/// One job's new state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobUpdate {
+    pub id: u64,
+    pub status: JobStatus,
+    /// `None`: keep the stored count.
+    pub attempts: Option<u32>,
+    pub owner: Option<u64>,
+    pub deadline_ms: Option<i64>,
+    /// `None`: keep the stored error.
+    pub error: Option<String>,
+}
+
+/// A stored η maximum: its value, the time (s from the start of the simulation) and the vehicle's deck x
+/// (m) where it happened.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StoredMax {
+    pub value: f64,
+    pub t_s: f64,
+    pub x_m: f64,
+}
+
+/// The accident mode that governs η_G.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Governing {
+    Overturning,
+    SideSlip,
+    Yawing,
+}
+
+impl Governing {
+    /// The name the store keeps.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Governing::Overturning => "overturning",
+            Governing::SideSlip => "side_slip",
+            Governing::Yawing => "yawing",
+        }
+    }
+
+    /// The mode of a stored name.
+    pub fn parse(s: &str) -> Result<Self, StoreError> {
+        match s {
+            "overturning" => Ok(Governing::Overturning),
+            "side_slip" => Ok(Governing::SideSlip),
+            "yawing" => Ok(Governing::Yawing),
+            other => Err(StoreError::Corrupt(format!(
+                "unknown governing mode `{other}`"
+            ))),
+        }
+    }
+}
+
+/// One result, for the store. `eta` is [η_o, η_s, η_y, η_G].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultRow {
+    pub job_id: u64,
+    pub attempt: u32,
+    pub eta: [Option<StoredMax>; 4],
+    pub governing: Option<Governing>,
+    pub steps: u64,
+    pub solver_version: String,
+    pub worker_id: u64,
+    pub wall_time_ms: u64,
+    pub wind_seed: u64,
+    pub road_seed: u64,
+}
+
+/// A decided V_c of a chain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CriticalValue {
+    pub m_s: f64,
+    pub kmh: f64,
+    /// No speed of the ladder failed: V_c is the top speed, a lower bound.
+    pub censored: bool,
+    /// The lowest speed that failed, km/h.
+    pub first_accident_kmh: Option<f64>,
+}
+
+/// A chain's V_c, for the store (`value: None`: undecided again, after an extension).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CriticalRow {
+    pub chain_id: u64,
+    pub value: Option<CriticalValue>,
+}
+
+/// A registered worker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorkerRow {
+    pub id: u64,
+    pub name: String,
+    pub hostname: String,
+    pub threads: u32,
+    pub cache_mb: u64,
+    pub solver_version: String,
+    pub cpu_features: String,
+}
+
+/// A worker was seen at `at_ms` and added `results` results.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkerSeen {
+    pub id: u64,
+    pub at_ms: i64,
+    pub results: u64,
+}
+
+/// Writes that go into one transaction.
+#[derive(Debug, Default, Clone)]
+pub struct WriteSet {
+    pub jobs: Vec<JobUpdate>,
+    pub results: Vec<ResultRow>,
+    pub critical: Vec<CriticalRow>,
+    pub workers: Vec<WorkerRow>,
+    pub seen: Vec<WorkerSeen>,
+    /// Requests handled: (id, outcome).
+    pub requests_done: Vec<(i64, String)>,
+}
+
+impl WriteSet {
+    pub fn is_empty(&self) -> bool {
+        self.jobs.is_empty()
+            && self.results.is_empty()
+            && self.critical.is_empty()
+            && self.workers.is_empty()
+            && self.seen.is_empty()
+            && self.requests_done.is_empty()
+    }
+}
+
+/// A request another process left for the coordinator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoreRequest {
+    pub id: i64,
+    pub kind: RequestKind,
+}
+
+/// What a request asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RequestKind {
+    /// Put every failed job back in the queue.
+    RetryFailed,
+    /// A kind this build does not know (written by a newer wvbi).
+    Unknown(String),
+}
+
+impl RequestKind {
+    pub fn as_str(&self) -> &str {
+        match self {
+            RequestKind::RetryFailed => "retry_failed",
+            RequestKind::Unknown(s) => s,
+        }
+    }
+
+    pub fn parse(s: &str) -> RequestKind {
+        match s {
+            "retry_failed" => RequestKind::RetryFailed,
+            other => RequestKind::Unknown(other.to_string()),
+        }
+    }
+}
+
+/// A recorded retry request.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RetryRequest {
+    pub id: i64,
+    /// Failed jobs when it was made.
+    pub failed: u64,
+}
+
+/// Which scenarios and records a query covers (`None`: all).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Filter {
+    pub beta: Option<f64>,
+    pub lane: Option<u32>,
+    pub gust: Option<f64>,
+    pub vehicle: Option<String>,
+    pub record: Option<u64>,
+}
+
+impl Filter {
+    /// Whether a scenario and record pass the filter (floats match within 1e-6).
+    pub fn matches(&self, s: &ScenarioRow, record: u64) -> bool {
+        self.beta.is_none_or(|b| (s.beta_deg - b).abs() < 1e-6)
+            && self.lane.is_none_or(|l| s.lane == l)
+            && self.gust.is_none_or(|g| (s.u3s - g).abs() < 1e-6)
+            && self.vehicle.as_ref().is_none_or(|v| &s.vehicle == v)
+            && self.record.is_none_or(|r| record == r)
+    }
+}
+
+/// The scenario fields every query row carries.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioKey {
+    pub scenario_id: i64,
+    pub beta_deg: f64,
+    pub lane: u32,
+    pub u3s_m_s: f64,
+    pub vehicle: String,
+}
+
+/// One stored result with its scenario, record and speed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultRecord {
+    pub job_id: u64,
+    pub scenario: ScenarioKey,
+    pub record: u64,
+    /// In the ladder's unit.
+    pub speed: f64,
+    pub speed_unit: String,
+    pub speed_kmh: f64,
+    pub result: ResultRow,
+}
+
+/// One decided V_c with its scenario and record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CriticalRecord {
+    pub scenario: ScenarioKey,
+    pub record: u64,
+    pub value: CriticalValue,
+}
+
+/// A job parked as failed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedJob {
+    pub job_id: u64,
+    pub scenario: ScenarioKey,
+    pub record: u64,
+    pub speed: f64,
+    pub speed_unit: String,
+    pub attempts: u32,
+    pub error: Option<String>,
+}
+
+/// A job with what it takes to run it again.
+#[derive(Debug, Clone)]
+pub struct ReplayJob {
+    pub sources: CampaignSources,
+    pub scenario: ScenarioRow,
+    pub record: u64,
+    pub speed_m_s: f64,
+    pub wind_seed: u64,
+    pub road_seed: u64,
+    /// Its stored maxima [η_o, η_s, η_y, η_G], when it has a result.
+    pub stored: Option<[Option<StoredMax>; 4]>,
+}
+
+/// Ladder chains and how many have a decided V_c.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Decided {
+    pub chains: u64,
+    pub decided: u64,
+}
+
+/// Progress of one scenario.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioStatus {
+    pub id: i64,
+    pub beta_deg: f64,
+    pub lane: u32,
+    pub u3s_m_s: f64,
+    pub vehicle: String,
+    pub records: u64,
+    pub records_decided: u64,
+    pub jobs_done: u64,
+    pub jobs_open: u64,
+    pub jobs_failed: u64,
+}
+
+/// A registered worker, as `status` shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorkerStatus {
+    pub id: u64,
+    pub name: String,
+    pub hostname: String,
+    pub threads: u32,
+    pub solver_version: String,
+    pub last_seen_s_ago: f64,
+    pub results: u64,
+}
+
+/// Where a campaign stands.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Status {
+    pub campaign: String,
+    pub hash: String,
+    /// No job is waiting, ready or leased.
+    pub complete: bool,
+    pub jobs: StateCounts,
+    pub results_per_s_last_minute: f64,
+    /// Open jobs over the recent rate; open jobs include rungs a ladder may yet skip, so this is an
+    /// upper bound. `None` without results in the last minute.
+    pub eta_s: Option<f64>,
+    pub scenarios: Vec<ScenarioStatus>,
+    pub workers: Vec<WorkerStatus>,
+}
+
+impl Status {
+    /// A status from its parts; `complete` and the ETA follow from the counts and the rate.
+    pub fn new(
+        campaign: String,
+        hash: String,
+        jobs: StateCounts,
+        results_per_s_last_minute: f64,
+        scenarios: Vec<ScenarioStatus>,
+        workers: Vec<WorkerStatus>,
+    ) -> Status {
+        let open = jobs.open();
+        Status {
+            campaign,
+            hash,
+            complete: open == 0,
+            jobs,
+            results_per_s_last_minute,
+            eta_s: (results_per_s_last_minute > 0.0)
+                .then(|| open as f64 / results_per_s_last_minute),
+            scenarios,
+            workers,
+        }
+    }
+}
