@@ -128,7 +128,7 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
     };
     let mut h = History::default();
     let t0 = std::time::Instant::now();
-    let r = simulate(&crossing, &NoForcing, Some(&mut h));
+    let r = simulate(&crossing, &NoForcing, Some(&mut h))?;
     let wall = t0.elapsed().as_secs_f64();
     rename_probes(&mut h, &a.probe_names);
     write_history(&a.out, &h)?;

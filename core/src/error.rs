@@ -42,4 +42,7 @@ pub enum InputError {
     },
     #[error("wind model: {0}")]
     Model(String),
+    /// The crossing cannot be integrated (bad solver input or a failed factorisation).
+    #[error(transparent)]
+    Solver(#[from] crate::solver::SolverError),
 }

@@ -232,5 +232,5 @@ pub fn simulate(
         }),
         initial_modes: Some(&inputs.deck.q_static),
     };
-    Ok(integrate(&crossing, &forcing, history))
+    Ok(integrate(&crossing, &forcing, history)?)
 }

@@ -71,7 +71,7 @@ fn moving_force_matches_fryba_dynamic_amplification() {
             },
         };
         let mut h = History::default();
-        simulate(&crossing, &NoForcing, Some(&mut h));
+        simulate(&crossing, &NoForcing, Some(&mut h)).expect("simulate");
         let uz = h.column("uz_at_15").expect("probe column");
         let daf = uz.iter().fold(0.0f64, |a, &u| a.max(-u)) / w_static;
         // Reference: the closed form on a fine time grid with 200 modes.
@@ -203,7 +203,7 @@ fn sprung_mass_matches_an_independent_fine_step_solution() {
         },
     };
     let mut h = History::default();
-    simulate(&crossing, &NoForcing, Some(&mut h));
+    simulate(&crossing, &NoForcing, Some(&mut h)).expect("simulate");
     let mid = h
         .column("uz_at_12.5")
         .unwrap()
@@ -331,7 +331,7 @@ fn thirteen_dof_crossing_symmetry_and_settled_side_force() {
     };
     // Torsion-free beam modes: the deck under both tracks moves alike.
     let mut h = History::default();
-    let r = simulate(&crossing, &NoForcing, Some(&mut h));
+    let r = simulate(&crossing, &NoForcing, Some(&mut h)).expect("simulate");
     for i in 1..=4 {
         let fy = h.column(&format!("fy_{i}")).unwrap();
         assert!(
@@ -355,7 +355,7 @@ fn thirteen_dof_crossing_symmetry_and_settled_side_force() {
     crossing.start_s = -1420.0;
     crossing.end_s = -20.0;
     let fs = 8e3;
-    let r = simulate(&crossing, &SteadySide(fs), None);
+    let r = simulate(&crossing, &SteadySide(fs), None).expect("simulate");
     let expect = (fs * 1.0 / 1.1) / (7500.0 * 9.81);
     // The force is applied suddenly at t = 0: the maximum includes the dynamic overshoot, bounded by 2×.
     assert!(
@@ -364,7 +364,7 @@ fn thirteen_dof_crossing_symmetry_and_settled_side_force() {
         r.eta_o.unwrap().value
     );
     let mut h = History::default();
-    simulate(&crossing, &SteadySide(fs), Some(&mut h));
+    simulate(&crossing, &SteadySide(fs), Some(&mut h)).expect("simulate");
     let eta = h.column("eta_o").unwrap();
     assert!(
         (eta[eta.len() - 1] / expect - 1.0).abs() < 1e-3,
@@ -408,7 +408,7 @@ fn halving_the_step_barely_changes_the_response() {
                 ..Default::default()
             },
         };
-        simulate(&c, &SteadySide(5e3), None)
+        simulate(&c, &SteadySide(5e3), None).expect("simulate")
     };
     let (a, b) = (run(0.01), run(0.005));
     eprintln!(

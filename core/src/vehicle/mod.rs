@@ -33,7 +33,8 @@ pub enum ContactDirection {
 /// the road surface at a point that moves with the vehicle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contact {
-    /// Wheel label (1–4 for the 13-DOF vehicle).
+    /// Wheel label (1–4 for the 13-DOF vehicle). The wheel line is `track`; the axle is the group of
+    /// contacts at the same `x_offset` (accident ratios, Eq. 5).
     pub wheel: u32,
     pub direction: ContactDirection,
     /// The vehicle DOF the tyre is attached to (`None`: a force that moves with no dynamics).
@@ -88,9 +89,10 @@ impl VehicleModel {
             .filter(|(_, c)| c.direction == ContactDirection::Vertical)
     }
 
-    /// Whether the model is the four-wheel vehicle for which the accident ratios of Eq. 5 are defined.
+    /// Whether the accident ratios of Eq. 5 are defined for the model: an aerodynamic body on two wheel
+    /// lines, every axle with vertical contacts (see [`crate::solver::AccidentLayout`]).
     pub fn has_accident_ratios(&self) -> bool {
-        self.aero.is_some() && self.contacts.len() == 8
+        crate::solver::AccidentLayout::of(self).is_some()
     }
 }
 
