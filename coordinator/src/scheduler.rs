@@ -969,4 +969,38 @@ mod tests {
         assert_eq!(s.counts(), [0, 0, 2, 0, 0, 0]);
         assert!(s.lease(9, 1100, 5, &none()).is_empty());
     }
+
+    #[test]
+    fn the_default_order_is_pinned() {
+        // Three scenarios (wind groups 0, 1, 0), two records, two speeds, every rung released.
+        let mut s = Scheduler::new(policy(false), vec![0, 1, 0], vec![2, 2, 2], 2);
+        let order = |s: &Scheduler, l: &[Lease]| -> Vec<(u64, u32, u16)> {
+            l.iter()
+                .map(|x| {
+                    let (sc, r) = s.chain_info(x.job.chain);
+                    (r, sc, x.job.speed)
+                })
+                .collect()
+        };
+        // Affinity: the held record's jobs of its wind group, in (record, scenario, speed) order, capped.
+        let held: HashSet<(u32, u64)> = [(0, 1)].into_iter().collect();
+        let l = s.lease(1, 0, 3, &held);
+        assert_eq!(order(&s, &l), vec![(1, 0, 0), (1, 0, 1), (1, 2, 0)]);
+        // Fewer held jobs than asked for: the rest in plain order.
+        let l = s.lease(2, 0, 4, &held);
+        assert_eq!(
+            order(&s, &l),
+            vec![(1, 2, 1), (0, 0, 0), (0, 0, 1), (0, 1, 0)]
+        );
+        // Held records of a group that has no jobs, and of group 1: group 1's record first, then plain order.
+        let held: HashSet<(u32, u64)> = [(5, 0), (1, 1)].into_iter().collect();
+        let l = s.lease(3, 0, 3, &held);
+        assert_eq!(order(&s, &l), vec![(1, 1, 0), (1, 1, 1), (0, 1, 1)]);
+        let l = s.lease(4, 0, 10, &HashSet::new());
+        assert_eq!(order(&s, &l), vec![(0, 2, 0), (0, 2, 1)]);
+        assert_eq!(
+            l.iter().map(|x| x.job).collect::<Vec<_>>(),
+            vec![JobKey { chain: 4, speed: 0 }, JobKey { chain: 4, speed: 1 }]
+        );
+    }
 }
