@@ -33,6 +33,26 @@ fn bad_enum_value_lists_the_variants() {
 }
 
 #[test]
+fn lease_order_is_optional_and_a_wrong_one_lists_the_values() {
+    use wvbi_core::config::matrix::LeaseOrder;
+    let c = campaign(HEAD).expect("a campaign without the key");
+    assert_eq!(c.spec.policy.lease_order, LeaseOrder::RecordsFirst);
+    let c = campaign(&format!(
+        "{HEAD}[policy]\nlease_order = \"records-first\"\n"
+    ))
+    .expect("the default, named");
+    assert_eq!(c.spec.policy.lease_order, LeaseOrder::RecordsFirst);
+    let e = err_text(campaign(&format!(
+        "{HEAD}[policy]\nlease_order = \"scenarios-first\"\n"
+    )));
+    assert!(e.starts_with("bad.toml:"), "{e}");
+    assert!(
+        e.contains("scenarios-first") && e.contains("`records-first`"),
+        "{e}"
+    );
+}
+
+#[test]
 fn out_of_range_values_name_key_and_range() {
     let e = err_text(campaign(&format!("{HEAD}[wind]\nf_max_hz = 80.0\n")));
     assert!(e.contains("wind.f_max_hz") && e.contains("allowed"), "{e}");

@@ -13,6 +13,7 @@
 //! stop_at_first_accident = true   # the paper's procedure
 //! lease_s = 300
 //! max_attempts = 3
+//! lease_order = "records-first"   # the default
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -96,6 +97,20 @@ pub struct PolicySpec {
     pub lease_s: f64,
     /// Attempts before a failing job is parked as failed.
     pub max_attempts: u32,
+    /// Which ready jobs a worker is leased first; it changes no result, only the order in which they
+    /// come. Optional, `"records-first"` by default (see [`LeaseOrder`]).
+    pub lease_order: LeaseOrder,
+}
+
+/// `policy.lease_order`: the order in which ready jobs are leased.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LeaseOrder {
+    /// `"records-first"`: lowest record index first, then scenario, then speed, so that early records of
+    /// every scenario complete first and partial results mean something; a worker that holds wind
+    /// records is offered the jobs on those records first.
+    #[default]
+    RecordsFirst,
 }
 
 impl Default for PolicySpec {
@@ -104,6 +119,7 @@ impl Default for PolicySpec {
             stop_at_first_accident: true,
             lease_s: 300.0,
             max_attempts: 3,
+            lease_order: LeaseOrder::RecordsFirst,
         }
     }
 }
