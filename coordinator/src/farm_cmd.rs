@@ -49,8 +49,8 @@ fn random_token() -> String {
     wvbi_core::config::hex(&b)
 }
 
-/// Counts of the scheduler: (waiting, ready, leased, done, skipped, failed).
-fn counts(r: &Running) -> [usize; 6] {
+/// Counts of the scheduler's jobs by state.
+fn counts(r: &Running) -> wvbi_coordinator::scheduler::StateCounts {
     r.shared
         .farm
         .lock()
@@ -84,9 +84,9 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
         .await?;
         let addr = running.addr;
         let c0 = counts(&running);
-        if c0[0] + c0[1] + c0[2] == 0 {
+        if c0.open() == 0 {
             running.stop().await?;
-            eprintln!("nothing left to run: {} results, {} failed", c0[3], c0[5]);
+            eprintln!("nothing left to run: {} results, {} failed", c0.done, c0.failed);
             summary(&pool, &db).await?;
             return Ok(());
         }
@@ -106,7 +106,7 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
         // The worker's outcome, when it ended before the campaign did (a fatal error).
         let mut worker_ended = None;
         let t0 = Instant::now();
-        let done0 = c0[3] + c0[5];
+        let done0 = c0.done + c0.failed;
         let bar = if quiet {
             indicatif::ProgressBar::hidden()
         } else {
@@ -145,11 +145,11 @@ pub fn run(file: &Path, db: Option<PathBuf>, workers: Option<usize>, quiet: bool
                 }
             }
             let c = counts(&running);
-            let total = c[0] + c[1] + c[2] + c[3] + c[5];
+            let total = c.open() + c.done + c.failed;
             bar.set_length((total - done0) as u64);
-            bar.set_position((c[3] + c[5] - done0) as u64);
-            bar.set_message(if c[5] > 0 {
-                format!("{} failed", c[5])
+            bar.set_position((c.done + c.failed - done0) as u64);
+            bar.set_message(if c.failed > 0 {
+                format!("{} failed", c.failed)
             } else {
                 String::new()
             });

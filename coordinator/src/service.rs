@@ -20,7 +20,7 @@ use wvbi_core::seeds::milli;
 use wvbi_proto::tonic::{self, Request, Response, Status};
 use wvbi_proto::v1 as pb;
 
-use crate::scheduler::{state_index, CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
+use crate::scheduler::{CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler, StateKind};
 use crate::store::{
     self, now_ms, CriticalRow, JobUpdate, Loaded, ResultRow, StoredMax, WorkerRow, WriteSet, Writer,
 };
@@ -99,7 +99,7 @@ impl Farm {
                 .copied()
                 .unwrap_or(u8::MAX)
         };
-        let code = |st: Option<&JobState>| st.map_or(0, |st| state_index(st) as u8);
+        let code = |st: Option<&JobState>| st.map_or(0, |st| st.kind().code());
         {
             let (jobs, chains_changed) = sched.drain_changes();
             let keep: HashSet<JobKey> = jobs
@@ -175,10 +175,13 @@ impl Farm {
                 // Waiting, done, skipped: the stored attempt count stays.
                 _ => (None, None, None, None),
             };
-            let state = self.sched.state(k).map_or(0, state_index);
+            let state = self
+                .sched
+                .state(k)
+                .map_or(StateKind::Waiting, JobState::kind);
             let u = JobUpdate {
                 id,
-                state: store::STATES[state],
+                state: state.as_str(),
                 attempts,
                 owner,
                 deadline_ms,
@@ -688,6 +691,7 @@ pub async fn prepare(
         stop_at_first_accident: p.stop_at_first_accident,
         lease_ms: (p.lease_s * 1000.0).round() as i64,
         max_attempts: p.max_attempts.max(1),
+        lease_order: p.lease_order,
     };
     Ok((pool, applied, loaded, policy))
 }

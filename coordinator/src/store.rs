@@ -527,12 +527,11 @@ pub struct Loaded {
     pub lock: Option<std::fs::File>,
 }
 
-/// The stored job states, as small codes.
-pub const STATES: [&str; 6] = ["waiting", "ready", "leased", "done", "skipped", "failed"];
-
-/// The code of a stored state (its index in [`STATES`]).
+/// The code of a stored state ([`crate::scheduler::StateKind`], the one mapping of names to states); a
+/// name the scheduler does not know counts as waiting.
 pub fn state_code(s: &str) -> u8 {
-    STATES.iter().position(|x| *x == s).unwrap_or(0) as u8
+    use crate::scheduler::StateKind;
+    StateKind::try_from(s).map_or(0, StateKind::code)
 }
 
 /// A job whose state matters for a restart: (job id, state, attempts, last error, η_G).
@@ -1090,6 +1089,27 @@ mod tests {
         assert!(
             err.contains(&format!("file {}: contents changed", t.tables[0].0)),
             "{err}"
+        );
+    }
+
+    #[test]
+    fn a_lease_order_is_a_policy_change() {
+        let old = paper();
+        let mut new = paper();
+        new.campaign_text = new.campaign_text.replacen(
+            "max_attempts = 3",
+            "max_attempts = 3\nlease_order = \"records-first\"",
+            1,
+        );
+        assert_ne!(new.campaign_text, old.campaign_text);
+        assert_eq!(
+            compare(&old, &new).unwrap(),
+            vec!["policy changed (it changes no result)".to_string()]
+        );
+        // Naming the default changes nothing the scheduler sees.
+        assert_eq!(
+            new.build().unwrap().spec.policy,
+            old.build().unwrap().spec.policy
         );
     }
 }

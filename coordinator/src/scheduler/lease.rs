@@ -1,0 +1,323 @@
+//! Leases and their expiry: which worker holds which job until when, and what happens when a lease
+//! ends without a result. A lease runs to its deadline (kept in a deadline index, so that expiry costs
+//! O(expired) instead of a scan of every job); a heartbeat extends it, or adopts a ready job its worker
+//! is still running; a release hands it back at once; an expired lease or a retryable failure returns
+//! the job to the queue with its attempt count, and after `max_attempts` attempts it is parked as failed
+//! with its last error. Which ready jobs a lease takes is the lease order's choice ([`super::order`]).
+
+use std::collections::HashSet;
+
+use super::order::{pick_order, LeaseView};
+use super::{JobKey, JobState, Lease, Millis, Scheduler};
+
+impl Scheduler {
+    /// Leases up to `max` ready jobs to `worker`, in the campaign's lease order (by default those on
+    /// wind records it holds first).
+    pub fn lease(
+        &mut self,
+        worker: u64,
+        now: Millis,
+        max: usize,
+        held: &HashSet<(u32, u64)>,
+    ) -> Vec<Lease> {
+        self.expire(now);
+        let view = LeaseView {
+            ready: &self.ready,
+            wind_group: &self.wind_group,
+        };
+        let picked = pick_order(self.policy.lease_order).pick(&view, held, max);
+        let deadline = now + self.policy.lease_ms;
+        let mut out = Vec::with_capacity(picked.len());
+        for p in picked {
+            self.ready.remove(p);
+            let Some(chain) = self.chain(p.scenario, p.record) else {
+                continue;
+            };
+            let job = JobKey {
+                chain,
+                speed: p.speed,
+            };
+            let attempts = match self.job(job) {
+                Some(JobState::Ready { attempts }) => *attempts,
+                _ => continue,
+            };
+            let attempt = attempts + 1;
+            self.set(
+                job,
+                JobState::Leased {
+                    worker,
+                    attempt,
+                    deadline,
+                },
+            );
+            self.deadlines.insert((deadline, job));
+            out.push(Lease {
+                job,
+                attempt,
+                deadline,
+            });
+        }
+        out
+    }
+
+    /// Extends the leases a worker still holds, and leases it the jobs it names that are ready (it is
+    /// running them already); returns the new deadline and the jobs of `jobs` it must drop (finished,
+    /// leased to another worker, parked, or never released).
+    pub fn heartbeat(
+        &mut self,
+        worker: u64,
+        now: Millis,
+        jobs: &[JobKey],
+    ) -> (Millis, Vec<JobKey>) {
+        self.expire(now);
+        let deadline = now + self.policy.lease_ms;
+        let mut cancelled = Vec::new();
+        for j in jobs {
+            let old = match self.job_mut(*j) {
+                Some(JobState::Leased {
+                    worker: w,
+                    deadline: d,
+                    ..
+                }) if *w == worker => Some(std::mem::replace(d, deadline)),
+                _ => None,
+            };
+            match (old, self.job(*j)) {
+                (Some(d), _) => {
+                    self.deadlines.remove(&(d, *j));
+                    self.deadlines.insert((deadline, *j));
+                    self.changed_jobs.push(*j);
+                }
+                // A ready job the worker is still running (its lease expired, or was voided by a
+                // restart of the coordinator): it adopts it rather than throwing the work away.
+                (None, Some(&JobState::Ready { attempts })) => {
+                    self.pop_ready(*j);
+                    self.set(
+                        *j,
+                        JobState::Leased {
+                            worker,
+                            attempt: attempts + 1,
+                            deadline,
+                        },
+                    );
+                    self.deadlines.insert((deadline, *j));
+                }
+                _ => cancelled.push(*j),
+            }
+        }
+        (deadline, cancelled)
+    }
+
+    /// Hands back jobs a worker leased and will not finish (it is shutting down): they are ready again at
+    /// once (the next lease is a new attempt, but a release never parks a job). Returns how many were
+    /// released.
+    pub fn release(&mut self, worker: u64, jobs: &[JobKey]) -> usize {
+        let mut n = 0;
+        for &j in jobs {
+            if let Some(&JobState::Leased {
+                worker: w, attempt, ..
+            }) = self.job(j)
+            {
+                if w == worker {
+                    self.drop_deadline(j);
+                    self.set(j, JobState::Ready { attempts: attempt });
+                    self.push_ready(j);
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
+    /// Returns expired leases to the queue (or parks them after `max_attempts`); the count returned.
+    pub fn expire(&mut self, now: Millis) -> usize {
+        let mut n = 0;
+        while let Some(&(d, job)) = self.deadlines.first() {
+            if d > now {
+                break;
+            }
+            self.deadlines.pop_first();
+            if let Some(JobState::Leased {
+                attempt, deadline, ..
+            }) = self.job(job)
+            {
+                if *deadline == d {
+                    let attempt = *attempt;
+                    self.requeue(job, attempt, "lease expired".into());
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
+    /// Returns a job to the queue with `attempts` attempts, or parks it as failed with `error` after
+    /// `max_attempts`.
+    fn requeue(&mut self, job: JobKey, attempts: u32, error: String) {
+        self.drop_deadline(job);
+        if attempts >= self.policy.max_attempts {
+            self.set(job, JobState::Failed { attempts, error });
+        } else {
+            self.set(job, JobState::Ready { attempts });
+            self.push_ready(job);
+        }
+    }
+
+    /// A worker reports a failure; retryable failures return to the queue until `max_attempts`.
+    pub fn fail(&mut self, job: JobKey, attempt: u32, error: String, retryable: bool) {
+        match self.job(job) {
+            Some(JobState::Leased { attempt: a, .. }) if *a == attempt => {
+                let attempts = if retryable {
+                    attempt
+                } else {
+                    self.policy.max_attempts
+                };
+                self.requeue(job, attempts, error);
+            }
+            _ => {} // stale: the job moved on (re-leased, finished or parked)
+        }
+    }
+
+    /// Puts parked failed jobs back in the queue with fresh attempts (`wvbi retry --failed`).
+    pub fn retry_failed(&mut self) -> usize {
+        let n = self.speeds.max(1) as usize;
+        let failed: Vec<JobKey> = self
+            .jobs
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| matches!(s, JobState::Failed { .. }))
+            .map(|(i, _)| JobKey {
+                chain: (i / n) as u32,
+                speed: (i % n) as u16,
+            })
+            .collect();
+        for k in &failed {
+            self.requeue(*k, 0, String::new());
+        }
+        failed.len()
+    }
+
+    /// Removes a job's lease deadline, if it has one.
+    pub(super) fn drop_deadline(&mut self, job: JobKey) {
+        if let Some(JobState::Leased { deadline, .. }) = self.job(job) {
+            self.deadlines.remove(&(*deadline, job));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scheduler::testing::{none, policy};
+    use crate::scheduler::*;
+
+    #[test]
+    fn expired_leases_return_and_attempts_are_capped() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 2);
+        let l = s.lease(7, 0, 1, &none());
+        assert_eq!(l[0].attempt, 1);
+        // Before the deadline nothing comes back; a heartbeat extends it.
+        assert_eq!(s.expire(999), 0);
+        assert_eq!(s.heartbeat(7, 500, &[l[0].job]), (1500, vec![]));
+        // Another worker's heartbeat does not extend it: the job is not its own.
+        assert_eq!(s.heartbeat(8, 600, &[l[0].job]), (1600, vec![l[0].job]));
+        assert_eq!(s.expire(1200), 0);
+        assert_eq!(s.expire(1500), 1);
+        let l2 = s.lease(8, 1500, 1, &none());
+        assert_eq!((l2[0].job, l2[0].attempt), (l[0].job, 2));
+        // The first worker's late report is accepted: no result existed yet.
+        assert_eq!(s.complete(l[0].job, 0.3), ReportOutcome::Accepted);
+        // The second worker's report of the same job is a duplicate and changes nothing.
+        assert_eq!(s.complete(l2[0].job, 9.9), ReportOutcome::Duplicate);
+        assert_eq!(s.state(l[0].job), Some(&JobState::Done { eta_g: 0.3 }));
+        // A job that keeps timing out is parked after three attempts.
+        let next = JobKey { chain: 0, speed: 1 };
+        for (i, t0) in [2000, 4000, 6000].into_iter().enumerate() {
+            let l = s.lease(9, t0, 1, &none());
+            assert_eq!((l[0].job, l[0].attempt), (next, i as u32 + 1));
+        }
+        assert_eq!(s.expire(10_000), 1);
+        assert!(matches!(
+            s.state(next),
+            Some(JobState::Failed { attempts: 3, .. })
+        ));
+        assert!(s.lease(9, 10_000, 1, &none()).is_empty());
+        assert_eq!(s.retry_failed(), 1);
+        assert_eq!(s.lease(9, 10_000, 1, &none())[0].attempt, 1);
+    }
+
+    #[test]
+    fn failures_retry_or_park() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 1);
+        let l = s.lease(1, 0, 1, &none());
+        s.fail(l[0].job, 1, "worker lost its cache".into(), true);
+        let l = s.lease(1, 0, 1, &none());
+        assert_eq!(l[0].attempt, 2);
+        // A stale failure report (old attempt) is ignored.
+        s.fail(l[0].job, 1, "stale".into(), false);
+        assert!(matches!(
+            s.state(l[0].job),
+            Some(JobState::Leased { attempt: 2, .. })
+        ));
+        s.fail(l[0].job, 2, "bad input".into(), false);
+        assert_eq!(
+            s.state(l[0].job),
+            Some(&JobState::Failed {
+                attempts: 3,
+                error: "bad input".into()
+            })
+        );
+    }
+
+    #[test]
+    fn released_jobs_are_ready_at_once() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 2);
+        let l = s.lease(1, 0, 2, &none());
+        assert_eq!(s.release(2, &[l[0].job]), 0, "not worker 2's job");
+        assert_eq!(s.release(1, &[l[0].job, l[1].job]), 2);
+        assert_eq!(
+            s.counts(),
+            StateCounts {
+                ready: 2,
+                ..Default::default()
+            }
+        );
+        let l2 = s.lease(3, 10, 2, &none());
+        assert_eq!(l2.len(), 2);
+        assert!(l2.iter().all(|x| x.attempt == 2));
+        assert_eq!(s.expire(10_000), 2);
+        assert_eq!(s.counts().ready, 2, "two attempts of three: still ready");
+    }
+
+    #[test]
+    fn a_heartbeat_adopts_a_ready_job_its_worker_is_still_running() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 2);
+        let l = s.lease(7, 0, 2, &none());
+        assert_eq!(s.expire(1000), 2);
+        // Worker 8 takes one of them; worker 7, still running both, keeps only the other.
+        let taken = s.lease(8, 1000, 1, &none());
+        assert_eq!(taken.len(), 1);
+        let (deadline, cancelled) = s.heartbeat(7, 1100, &[l[0].job, l[1].job]);
+        assert_eq!(deadline, 2100);
+        assert_eq!(cancelled, vec![taken[0].job]);
+        let kept = if taken[0].job == l[0].job {
+            l[1].job
+        } else {
+            l[0].job
+        };
+        assert_eq!(
+            s.state(kept),
+            Some(&JobState::Leased {
+                worker: 7,
+                attempt: 2,
+                deadline: 2100
+            })
+        );
+        assert_eq!(
+            s.counts(),
+            StateCounts {
+                leased: 2,
+                ..Default::default()
+            }
+        );
+        assert!(s.lease(9, 1100, 5, &none()).is_empty());
+    }
+}

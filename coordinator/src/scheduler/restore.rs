@@ -1,0 +1,183 @@
+//! Restore and journal: the scheduler rebuilt from what the store holds after a restart (or a campaign
+//! extended with new speeds or records), and the journal of state changes the shell persists.
+
+use super::{JobKey, JobState, Policy, Scheduler};
+
+impl Scheduler {
+    /// Rebuilds the state of a campaign from what the store holds: `chains[i]` is (scenario, record) of
+    /// chain i, and `known` the jobs that have a result or were parked as failed, with the attempts of
+    /// every other job that was ever leased. Everything else starts waiting, and every ladder is walked
+    /// again, so that a campaign extended with new speeds or records resumes where it stands: leases
+    /// of a previous run are void (their late reports are still accepted), skipped rungs are
+    /// re-derived, and V_c is recomputed.
+    pub fn restore(
+        policy: Policy,
+        wind_group: Vec<u32>,
+        speeds: u16,
+        chains: &[(u32, u64)],
+        known: impl IntoIterator<Item = (JobKey, JobState)>,
+    ) -> Self {
+        let n_sc = wind_group.len();
+        let mut s = Scheduler::new(policy, wind_group, vec![0; n_sc], speeds);
+        s.jobs.reserve_exact(chains.len() * speeds as usize);
+        for (i, &(sc, r)) in chains.iter().enumerate() {
+            s.chains.push((sc, r));
+            s.chain_of.insert((sc, r), i as u32);
+            s.quota[sc as usize] = s.quota[sc as usize].max(r + 1);
+            for sp in 0..speeds {
+                s.set(
+                    JobKey {
+                        chain: i as u32,
+                        speed: sp,
+                    },
+                    JobState::Waiting,
+                );
+            }
+        }
+        for (k, st) in known {
+            if (k.chain as usize) < chains.len() && k.speed < speeds {
+                let st = match st {
+                    JobState::Done { .. } | JobState::Failed { .. } => st,
+                    JobState::Ready { attempts }
+                    | JobState::Leased {
+                        attempt: attempts, ..
+                    } => JobState::Ready { attempts },
+                    JobState::Waiting | JobState::Skipped => JobState::Waiting,
+                };
+                s.set(k, st);
+            }
+        }
+        for chain in 0..chains.len() as u32 {
+            for sp in 0..speeds {
+                let k = JobKey { chain, speed: sp };
+                // Without early stopping every open rung is ready; with it, the walk below releases one.
+                let attempts = match s.job(k) {
+                    Some(JobState::Ready { attempts }) => Some(*attempts),
+                    Some(JobState::Waiting) => Some(0),
+                    _ => None,
+                };
+                if let Some(attempts) = attempts {
+                    if !policy.stop_at_first_accident {
+                        s.set(k, JobState::Ready { attempts });
+                        s.push_ready(k);
+                    } else if attempts > 0 {
+                        // Keep the attempt count, but let the ladder decide whether it is released.
+                        s.set(k, JobState::Waiting);
+                        s.restored_attempts.insert(k, attempts);
+                    }
+                }
+            }
+            s.advance_ladder(chain);
+        }
+        s.restored_attempts.clear();
+        s
+    }
+
+    /// Adds jobs and chains to the journal (the shell puts back the changes of a restore that the store
+    /// does not already hold).
+    pub fn journal(
+        &mut self,
+        jobs: impl Iterator<Item = JobKey>,
+        chains: impl Iterator<Item = u32>,
+    ) {
+        self.changed_jobs.extend(jobs);
+        self.changed_chains.extend(chains);
+    }
+
+    /// The jobs and chains whose state changed since the last call, for the shell to persist (a job may
+    /// appear more than once; its current [`Scheduler::state`] is what counts).
+    pub fn drain_changes(&mut self) -> (Vec<JobKey>, Vec<u32>) {
+        (
+            std::mem::take(&mut self.changed_jobs),
+            std::mem::take(&mut self.changed_chains),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scheduler::testing::{none, policy};
+    use crate::scheduler::*;
+
+    #[test]
+    fn restore_resumes_ladders_and_journals_changes() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![2], 4);
+        s.drain_changes();
+        // Chain 0: rungs 0 and 1 safe, rung 2 leased when the coordinator died. Chain 1: accident at 0.
+        for e in [0.2, 0.4] {
+            let l = s.lease(1, 0, 1, &none());
+            s.complete(l[0].job, e);
+        }
+        let l = s.lease(1, 0, 2, &none());
+        assert_eq!(l.len(), 2);
+        let c1 = s.chain(0, 1).unwrap();
+        s.complete(
+            JobKey {
+                chain: c1,
+                speed: 0,
+            },
+            1.2,
+        );
+        let (jobs, chains) = s.drain_changes();
+        assert!(
+            jobs.contains(&JobKey {
+                chain: c1,
+                speed: 3
+            }),
+            "skipped rungs are journalled"
+        );
+        assert_eq!(chains, vec![c1]);
+        // What a store would hold: results, and the attempts of the lost lease.
+        let known = vec![
+            (JobKey { chain: 0, speed: 0 }, JobState::Done { eta_g: 0.2 }),
+            (JobKey { chain: 0, speed: 1 }, JobState::Done { eta_g: 0.4 }),
+            (
+                JobKey { chain: 0, speed: 2 },
+                JobState::Leased {
+                    worker: 1,
+                    attempt: 1,
+                    deadline: 5,
+                },
+            ),
+            (
+                JobKey {
+                    chain: c1,
+                    speed: 0,
+                },
+                JobState::Done { eta_g: 1.2 },
+            ),
+        ];
+        let chains = [s.chain_info(0), s.chain_info(c1)];
+        let mut r = Scheduler::restore(policy(true), vec![0], 4, &chains, known);
+        assert_eq!(
+            r.counts(),
+            StateCounts {
+                waiting: 1,
+                ready: 1,
+                done: 3,
+                skipped: 3,
+                ..Default::default()
+            }
+        );
+        assert_eq!(r.critical_speed(c1), Some(CriticalSpeed::Found(None)));
+        let l = r.lease(2, 100, 5, &none());
+        assert_eq!(l.len(), 1);
+        assert_eq!((l[0].job, l[0].attempt), (JobKey { chain: 0, speed: 2 }, 2));
+        // Extending the ladder to five rungs re-opens a censored chain.
+        let known = vec![
+            (JobKey { chain: 0, speed: 0 }, JobState::Done { eta_g: 0.2 }),
+            (JobKey { chain: 0, speed: 1 }, JobState::Done { eta_g: 0.4 }),
+        ];
+        let mut r = Scheduler::restore(policy(true), vec![0], 3, &chains[..1], known.clone());
+        r.complete(JobKey { chain: 0, speed: 2 }, 0.5);
+        assert_eq!(r.critical_speed(0), Some(CriticalSpeed::Censored));
+        let mut known = known;
+        known.push((JobKey { chain: 0, speed: 2 }, JobState::Done { eta_g: 0.5 }));
+        let r = Scheduler::restore(policy(true), vec![0], 5, &chains[..1], known);
+        assert_eq!(r.critical_speed(0), None);
+        assert_eq!(
+            r.state(JobKey { chain: 0, speed: 3 }),
+            Some(&JobState::Ready { attempts: 0 })
+        );
+    }
+}

@@ -1,0 +1,266 @@
+//! The scheduler's vocabulary: jobs and their states, the state codes the store keeps (the one mapping
+//! between [`JobState`] and the names `'waiting'`, `'ready'`, … in the database), the counts of jobs by
+//! state, a chain's critical speed, the settings, and what a lease or a report returns.
+
+use serde::Serialize;
+
+pub use wvbi_core::config::matrix::LeaseOrder;
+
+/// Milliseconds since the Unix epoch (the scheduler never reads a clock).
+pub type Millis = i64;
+
+/// A job: index of its chain and of its speed on the ladder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct JobKey {
+    pub chain: u32,
+    pub speed: u16,
+}
+
+/// Where a job is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobState {
+    /// Not yet released (its ladder has not reached it).
+    Waiting,
+    Ready {
+        attempts: u32,
+    },
+    Leased {
+        worker: u64,
+        attempt: u32,
+        deadline: Millis,
+    },
+    Done {
+        eta_g: f64,
+    },
+    /// The ladder stopped below this speed: it will never run.
+    Skipped,
+    Failed {
+        attempts: u32,
+        error: String,
+    },
+}
+
+impl JobState {
+    /// The kind of state, without its data.
+    pub fn kind(&self) -> StateKind {
+        match self {
+            JobState::Waiting => StateKind::Waiting,
+            JobState::Ready { .. } => StateKind::Ready,
+            JobState::Leased { .. } => StateKind::Leased,
+            JobState::Done { .. } => StateKind::Done,
+            JobState::Skipped => StateKind::Skipped,
+            JobState::Failed { .. } => StateKind::Failed,
+        }
+    }
+
+    /// The state's name in the store (`'waiting'`, `'ready'`, …).
+    pub fn as_str(&self) -> &'static str {
+        self.kind().as_str()
+    }
+}
+
+/// The kind of a [`JobState`]: what the store's `state` column holds, by name, and what
+/// [`StateCounts`] counts. Parsed from a name with `StateKind::try_from("done")`; the
+/// discriminant is the small code the service keeps per job ([`StateKind::code`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum StateKind {
+    Waiting = 0,
+    Ready = 1,
+    Leased = 2,
+    Done = 3,
+    Skipped = 4,
+    Failed = 5,
+}
+
+impl StateKind {
+    /// Every kind, in code order.
+    pub const ALL: [StateKind; 6] = [
+        StateKind::Waiting,
+        StateKind::Ready,
+        StateKind::Leased,
+        StateKind::Done,
+        StateKind::Skipped,
+        StateKind::Failed,
+    ];
+
+    /// The name in the store.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            StateKind::Waiting => "waiting",
+            StateKind::Ready => "ready",
+            StateKind::Leased => "leased",
+            StateKind::Done => "done",
+            StateKind::Skipped => "skipped",
+            StateKind::Failed => "failed",
+        }
+    }
+
+    /// The small code of the kind (its position in [`StateKind::ALL`]).
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+}
+
+impl std::fmt::Display for StateKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A state name that is none of the store's.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownState(pub String);
+
+impl std::fmt::Display for UnknownState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "unknown job state {:?} (expected one of waiting, ready, leased, done, skipped, failed)",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for UnknownState {}
+
+impl TryFrom<&str> for StateKind {
+    type Error = UnknownState;
+
+    fn try_from(s: &str) -> Result<Self, UnknownState> {
+        StateKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| UnknownState(s.to_string()))
+    }
+}
+
+/// Jobs by state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StateCounts {
+    pub waiting: usize,
+    pub ready: usize,
+    pub leased: usize,
+    pub done: usize,
+    pub skipped: usize,
+    pub failed: usize,
+}
+
+impl StateCounts {
+    /// Jobs that may still run: waiting, ready or leased.
+    pub fn open(&self) -> usize {
+        self.waiting + self.ready + self.leased
+    }
+
+    /// Every job.
+    pub fn total(&self) -> usize {
+        self.open() + self.done + self.skipped + self.failed
+    }
+
+    /// The count of one kind.
+    pub fn get(&self, k: StateKind) -> usize {
+        match k {
+            StateKind::Waiting => self.waiting,
+            StateKind::Ready => self.ready,
+            StateKind::Leased => self.leased,
+            StateKind::Done => self.done,
+            StateKind::Skipped => self.skipped,
+            StateKind::Failed => self.failed,
+        }
+    }
+
+    pub(super) fn get_mut(&mut self, k: StateKind) -> &mut usize {
+        match k {
+            StateKind::Waiting => &mut self.waiting,
+            StateKind::Ready => &mut self.ready,
+            StateKind::Leased => &mut self.leased,
+            StateKind::Done => &mut self.done,
+            StateKind::Skipped => &mut self.skipped,
+            StateKind::Failed => &mut self.failed,
+        }
+    }
+}
+
+/// A chain's critical speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CriticalSpeed {
+    /// Highest safe speed (index into the ladder) below the first accident; `None` when the lowest speed
+    /// already fails (V_c = 0).
+    Found(Option<u16>),
+    /// No speed failed: V_c is the top speed, censored.
+    Censored,
+}
+
+/// Scheduler settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Policy {
+    pub stop_at_first_accident: bool,
+    pub lease_ms: Millis,
+    pub max_attempts: u32,
+    /// Which ready jobs are leased first (`policy.lease_order` of the campaign file).
+    pub lease_order: LeaseOrder,
+}
+
+/// A lease handed to a worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Lease {
+    pub job: JobKey,
+    pub attempt: u32,
+    pub deadline: Millis,
+}
+
+/// What happened to a report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReportOutcome {
+    Accepted,
+    /// The job already had a result; this one is ignored.
+    Duplicate,
+    /// The job is not part of the campaign.
+    Unknown,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_names_round_trip_in_code_order() {
+        let names: Vec<&str> = StateKind::ALL.iter().map(|k| k.as_str()).collect();
+        assert_eq!(
+            names,
+            ["waiting", "ready", "leased", "done", "skipped", "failed"]
+        );
+        for (i, k) in StateKind::ALL.into_iter().enumerate() {
+            assert_eq!(k.code() as usize, i);
+            assert_eq!(StateKind::try_from(k.as_str()), Ok(k));
+        }
+        assert_eq!(
+            StateKind::try_from("running"),
+            Err(UnknownState("running".into()))
+        );
+        assert_eq!(JobState::Done { eta_g: 0.5 }.as_str(), "done");
+        assert_eq!(JobState::Ready { attempts: 1 }.kind(), StateKind::Ready);
+    }
+
+    #[test]
+    fn counts_add_up() {
+        let c = StateCounts {
+            waiting: 1,
+            ready: 2,
+            leased: 3,
+            done: 4,
+            skipped: 5,
+            failed: 6,
+        };
+        assert_eq!((c.open(), c.total()), (6, 21));
+        let by_kind: Vec<usize> = StateKind::ALL.iter().map(|k| c.get(*k)).collect();
+        assert_eq!(by_kind, [1, 2, 3, 4, 5, 6]);
+        assert_eq!(
+            serde_json::to_value(c).ok(),
+            Some(
+                serde_json::json!({"waiting": 1, "ready": 2, "leased": 3, "done": 4,
+                                    "skipped": 5, "failed": 6})
+            )
+        );
+    }
+}
