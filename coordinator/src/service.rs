@@ -74,10 +74,10 @@ impl Farm {
             .filter_map(|(id, state, attempts, err, eta)| {
                 let (chain, rung) = *loaded.jobs.get(*id as usize - 1)?;
                 let k = JobKey { chain, speed: rung };
-                let st = match (state.as_str(), eta) {
-                    ("done", Some(e)) => JobState::Done { eta_g: *e },
-                    ("done", None) => JobState::Done { eta_g: 0.0 },
-                    ("failed", _) => JobState::Failed {
+                let st = match (StateKind::try_from(state.as_str()), eta) {
+                    (Ok(StateKind::Done), Some(e)) => JobState::Done { eta_g: *e },
+                    (Ok(StateKind::Done), None) => JobState::Done { eta_g: 0.0 },
+                    (Ok(StateKind::Failed), _) => JobState::Failed {
                         attempts: *attempts,
                         error: err.clone().unwrap_or_default(),
                     },
