@@ -6,8 +6,8 @@ use std::collections::{HashMap, HashSet};
 use wvbi_core::seeds::milli;
 use wvbi_proto::v1 as pb;
 
-use crate::scheduler::{state_index, CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
-use crate::store::{CriticalRow, CriticalValue, JobStatus, JobUpdate, Loaded, WriteSet};
+use crate::scheduler::{CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
+use crate::store::{CriticalRow, CriticalValue, JobUpdate, Loaded, StateKind, WriteSet};
 
 /// What the coordinator knows about a worker in this run.
 #[derive(Debug, Clone)]
@@ -16,11 +16,6 @@ pub struct WorkerInfo {
     pub last_seen: Millis,
     /// The worker was told the campaign is complete.
     pub told_complete: bool,
-}
-
-/// The store's name of a scheduler state.
-pub fn status_of(st: &JobState) -> JobStatus {
-    JobStatus::ALL[state_index(st)]
 }
 
 /// The campaign state behind the lock.
@@ -40,15 +35,15 @@ pub struct Farm {
 
 /// The scheduler state of a job as the store left it (done, failed, or ready with its attempts).
 fn restored_state(
-    status: JobStatus,
+    status: StateKind,
     attempts: u32,
     error: Option<&str>,
     eta: Option<f64>,
 ) -> JobState {
     match (status, eta) {
-        (JobStatus::Done, Some(e)) => JobState::Done { eta_g: e },
-        (JobStatus::Done, None) => JobState::Done { eta_g: 0.0 },
-        (JobStatus::Failed, _) => JobState::Failed {
+        (StateKind::Done, Some(e)) => JobState::Done { eta_g: e },
+        (StateKind::Done, None) => JobState::Done { eta_g: 0.0 },
+        (StateKind::Failed, _) => JobState::Failed {
             attempts,
             error: error.unwrap_or_default().to_string(),
         },
@@ -113,7 +108,7 @@ impl Farm {
             .filter(|k| {
                 let id = self.job_ids[k.chain as usize * n + k.speed as usize] as usize;
                 let stored = self.loaded.job_states.get(id.wrapping_sub(1)).copied();
-                self.sched.state(*k).map(status_of) != stored
+                self.sched.state(*k).map(JobState::kind) != stored
             })
             .collect();
         let chains_keep: Vec<u32> = chains_changed
@@ -204,7 +199,7 @@ impl Farm {
             };
             w.jobs.push(JobUpdate {
                 id: self.job_id(k),
-                status: st.map_or(JobStatus::Waiting, status_of),
+                status: st.map_or(StateKind::Waiting, JobState::kind),
                 attempts,
                 owner,
                 deadline_ms,

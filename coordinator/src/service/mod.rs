@@ -27,7 +27,7 @@ use wvbi_core::config::{Campaign, CampaignSources};
 use wvbi_proto::tonic::{self, Status};
 
 pub use error::ServiceError;
-pub use farm::{status_of, Farm, WorkerInfo};
+pub use farm::{Farm, WorkerInfo};
 pub use grpc::{Auth, Service};
 
 use crate::scheduler::{Millis, Policy};
@@ -125,15 +125,7 @@ impl Shared {
 
     /// Jobs by state, as the scheduler holds them now.
     pub fn counts(&self) -> store::StateCounts {
-        let c = self.lock().sched.counts();
-        store::StateCounts {
-            waiting: c[0],
-            ready: c[1],
-            leased: c[2],
-            done: c[3],
-            skipped: c[4],
-            failed: c[5],
-        }
+        self.lock().sched.counts()
     }
 }
 
@@ -174,6 +166,7 @@ pub fn policy_of(campaign: &Campaign) -> Policy {
         stop_at_first_accident: p.stop_at_first_accident,
         lease_ms: (p.lease_s * 1000.0).round() as i64,
         max_attempts: p.max_attempts.max(1),
+        lease_order: p.lease_order,
     }
 }
 

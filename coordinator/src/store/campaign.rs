@@ -381,4 +381,25 @@ mod tests {
             "{err}"
         );
     }
+
+    #[test]
+    fn a_lease_order_is_a_policy_change() {
+        let old = paper();
+        let mut new = paper();
+        new.campaign_text = new.campaign_text.replacen(
+            "max_attempts = 3",
+            "max_attempts = 3\nlease_order = \"records-first\"",
+            1,
+        );
+        assert_ne!(new.campaign_text, old.campaign_text);
+        assert_eq!(
+            compare(&old, &new).unwrap(),
+            vec!["policy changed (it changes no result)".to_string()]
+        );
+        // Naming the default changes nothing the scheduler sees.
+        assert_eq!(
+            new.build().unwrap().spec.policy,
+            old.build().unwrap().spec.policy
+        );
+    }
 }

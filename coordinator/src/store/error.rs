@@ -59,6 +59,9 @@ pub enum StoreError {
     /// The stored data break the store's own rules (the database was edited by hand).
     #[error("the database is inconsistent: {0}; was it edited by hand?")]
     Corrupt(String),
+    /// A job state name the store does not know.
+    #[error("the database is inconsistent: {0}; was it edited by hand?")]
+    UnknownState(#[from] crate::scheduler::UnknownState),
     /// The writer failed before and stopped committing.
     #[error("the store writer has stopped: {0}")]
     WriterStopped(String),

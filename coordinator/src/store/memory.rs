@@ -17,7 +17,7 @@ use super::*;
 struct MemJob {
     chain_id: i64,
     speed_id: i64,
-    status: JobStatus,
+    status: StateKind,
     attempts: u32,
     owner: Option<u64>,
     deadline_ms: Option<i64>,
@@ -257,9 +257,9 @@ impl Tables {
                         chain_id: c,
                         speed_id: s,
                         status: if all_ready || sp.value == min {
-                            JobStatus::Ready
+                            StateKind::Ready
                         } else {
-                            JobStatus::Waiting
+                            StateKind::Waiting
                         },
                         attempts: 0,
                         owner: None,
@@ -305,7 +305,7 @@ impl Tables {
             .iter()
             .enumerate()
             .filter(|(_, j)| {
-                j.attempts > 0 || matches!(j.status, JobStatus::Done | JobStatus::Failed)
+                j.attempts > 0 || matches!(j.status, StateKind::Done | StateKind::Failed)
             })
             .map(|(i, j)| {
                 let id = i as u64 + 1;
@@ -384,10 +384,10 @@ impl Tables {
         for j in &self.jobs {
             let s = &mut scenarios[self.chains[(j.chain_id - 1) as usize].scenario as usize];
             match j.status {
-                JobStatus::Done => s.jobs_done += 1,
-                JobStatus::Failed => s.jobs_failed += 1,
-                JobStatus::Waiting | JobStatus::Ready | JobStatus::Leased => s.jobs_open += 1,
-                JobStatus::Skipped => {}
+                StateKind::Done => s.jobs_done += 1,
+                StateKind::Failed => s.jobs_failed += 1,
+                StateKind::Waiting | StateKind::Ready | StateKind::Leased => s.jobs_open += 1,
+                StateKind::Skipped => {}
             }
         }
         let workers = self
@@ -575,7 +575,7 @@ impl CampaignStore for MemoryStore {
         let t = self.lock();
         let mut out = Vec::new();
         for (i, j) in t.jobs.iter().enumerate() {
-            if j.status != JobStatus::Failed {
+            if j.status != StateKind::Failed {
                 continue;
             }
             let (_, chain, speed) = t.job(i as u64 + 1)?;

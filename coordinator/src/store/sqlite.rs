@@ -401,7 +401,7 @@ impl CampaignStore for SqliteStore {
                 .await?;
         let mut c = StateCounts::default();
         for (s, n) in rows {
-            c.add(JobStatus::try_from(s.as_str())?, n as usize);
+            c.add(StateKind::try_from(s.as_str())?, n as usize);
         }
         Ok(c)
     }

@@ -69,7 +69,7 @@ async fn chains(s: &SqliteStore) -> Result<Vec<ChainRow>, StoreError> {
 async fn jobs(
     s: &SqliteStore,
     rung: &HashMap<i64, u16>,
-) -> Result<(Vec<(u32, u16)>, Vec<JobStatus>), StoreError> {
+) -> Result<(Vec<(u32, u16)>, Vec<StateKind>), StoreError> {
     let n_jobs: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs")
         .fetch_one(s.pool())
         .await?;
@@ -90,7 +90,7 @@ async fn jobs(
             )));
         };
         jobs.push(((chain - 1) as u32, r));
-        job_states.push(JobStatus::try_from(state.as_str())?);
+        job_states.push(StateKind::try_from(state.as_str())?);
     }
     Ok((jobs, job_states))
 }
@@ -138,7 +138,7 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
         .map(|r| {
             Ok(KnownJob {
                 id: r.get::<i64, _>(0) as u64,
-                status: JobStatus::try_from(r.get::<String, _>(1).as_str())?,
+                status: StateKind::try_from(r.get::<String, _>(1).as_str())?,
                 attempts: r.get::<i64, _>(2) as u32,
                 last_error: r.get(3),
                 eta_g: r.get(4),

@@ -60,7 +60,7 @@ fn result(job_id: u64, eta_g: f64, worker_id: u64) -> ResultRow {
     }
 }
 
-fn update(id: u64, status: JobStatus) -> JobUpdate {
+fn update(id: u64, status: StateKind) -> JobUpdate {
     JobUpdate {
         id,
         status,
@@ -170,14 +170,14 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
     w.jobs.push(JobUpdate {
         owner: Some(1),
         deadline_ms: Some(5_000),
-        ..update(1, JobStatus::Leased)
+        ..update(1, StateKind::Leased)
     });
-    w.jobs.push(update(4, JobStatus::Done));
-    w.jobs.push(update(5, JobStatus::Ready));
+    w.jobs.push(update(4, StateKind::Done));
+    w.jobs.push(update(5, StateKind::Ready));
     w.jobs.push(JobUpdate {
         attempts: Some(3),
         error: Some("solver: not positive definite".into()),
-        ..update(7, JobStatus::Failed)
+        ..update(7, StateKind::Failed)
     });
     w.results.push(result(4, 0.75, 1));
     w.critical.push(CriticalRow {
@@ -216,13 +216,13 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
     s.commit(again).await.expect("commit");
 
     let l = s.load().await.expect("load");
-    assert_eq!(l.job_states[0], JobStatus::Leased);
-    assert_eq!(l.job_states[3], JobStatus::Done);
-    assert_eq!(l.job_states[6], JobStatus::Failed);
+    assert_eq!(l.job_states[0], StateKind::Leased);
+    assert_eq!(l.job_states[3], StateKind::Done);
+    assert_eq!(l.job_states[6], StateKind::Failed);
     assert_eq!(l.critical.len(), 1);
     assert_eq!(l.critical.get(&1), Some(&(0.0, false)));
     assert_eq!(l.max_worker_id, 1);
-    let known: Vec<(u64, JobStatus, u32, Option<f64>)> = l
+    let known: Vec<(u64, StateKind, u32, Option<f64>)> = l
         .known
         .iter()
         .map(|k| (k.id, k.status, k.attempts, k.eta_g))
@@ -230,10 +230,10 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
     assert_eq!(
         known,
         [
-            (1, JobStatus::Leased, 1, None),
-            (4, JobStatus::Done, 1, Some(0.75)),
-            (5, JobStatus::Ready, 1, None),
-            (7, JobStatus::Failed, 3, None),
+            (1, StateKind::Leased, 1, None),
+            (4, StateKind::Done, 1, Some(0.75)),
+            (5, StateKind::Ready, 1, None),
+            (7, StateKind::Failed, 3, None),
         ]
     );
     assert_eq!(
@@ -301,7 +301,7 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
 pub(super) async fn filters_select(s: &dyn CampaignStore) {
     applied(s, 2).await;
     let w = WriteSet {
-        jobs: (1..=12).map(|id| update(id, JobStatus::Done)).collect(),
+        jobs: (1..=12).map(|id| update(id, StateKind::Done)).collect(),
         results: (1..=12).map(|id| result(id, 0.5, 1)).collect(),
         workers: vec![worker(1)],
         ..Default::default()
@@ -347,7 +347,7 @@ pub(super) async fn requests_round_trip(s: &dyn CampaignStore) {
     applied(s, 2).await;
     assert_eq!(s.request_retry_failed().await.expect("request"), None);
     s.commit(WriteSet {
-        jobs: vec![update(1, JobStatus::Failed), update(2, JobStatus::Failed)],
+        jobs: vec![update(1, StateKind::Failed), update(2, StateKind::Failed)],
         ..Default::default()
     })
     .await
@@ -397,7 +397,7 @@ pub(super) async fn replays_a_job(s: &dyn CampaignStore) {
     assert_eq!(j.scenario, l.scenarios[ch.scenario as usize].row);
     assert!(j.stored.is_none());
     s.commit(WriteSet {
-        jobs: vec![update(5, JobStatus::Done)],
+        jobs: vec![update(5, StateKind::Done)],
         results: vec![result(5, 1.25, 1)],
         workers: vec![worker(1)],
         ..Default::default()

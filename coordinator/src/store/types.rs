@@ -7,6 +7,7 @@ use serde::Serialize;
 use wvbi_core::config::CampaignSources;
 
 use super::StoreError;
+pub use crate::scheduler::{StateCounts, StateKind};
 
 /// What applying a campaign to a store did.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,101 +60,11 @@ pub struct ChainRow {
     pub road_seed: u64,
 }
 
-/// The stored state of a job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum JobStatus {
-    /// Its ladder has not reached it.
-    Waiting,
-    Ready,
-    Leased,
-    Done,
-    /// Its ladder stopped below it.
-    Skipped,
-    /// Parked after the attempt cap, with its error.
-    Failed,
-}
-
-impl JobStatus {
-    /// Every state, in code order.
-    pub const ALL: [JobStatus; 6] = [
-        JobStatus::Waiting,
-        JobStatus::Ready,
-        JobStatus::Leased,
-        JobStatus::Done,
-        JobStatus::Skipped,
-        JobStatus::Failed,
-    ];
-
-    /// The name the store keeps.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            JobStatus::Waiting => "waiting",
-            JobStatus::Ready => "ready",
-            JobStatus::Leased => "leased",
-            JobStatus::Done => "done",
-            JobStatus::Skipped => "skipped",
-            JobStatus::Failed => "failed",
-        }
-    }
-}
-
-impl TryFrom<&str> for JobStatus {
-    type Error = StoreError;
-    fn try_from(s: &str) -> Result<Self, StoreError> {
-        JobStatus::ALL
-            .into_iter()
-            .find(|x| x.as_str() == s)
-            .ok_or_else(|| StoreError::Corrupt(format!("unknown job state `{s}`")))
-    }
-}
-
-impl std::fmt::Display for JobStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// Jobs by state.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct StateCounts {
-    pub waiting: usize,
-    pub ready: usize,
-    pub leased: usize,
-    pub done: usize,
-    pub skipped: usize,
-    pub failed: usize,
-}
-
-impl StateCounts {
-    /// Jobs that may still run: waiting, ready or leased.
-    pub fn open(&self) -> usize {
-        self.waiting + self.ready + self.leased
-    }
-
-    /// Jobs finished one way or another: done or failed.
-    pub fn finished(&self) -> usize {
-        self.done + self.failed
-    }
-
-    /// Adds one job in state `s`.
-    pub fn add(&mut self, s: JobStatus, n: usize) {
-        match s {
-            JobStatus::Waiting => self.waiting += n,
-            JobStatus::Ready => self.ready += n,
-            JobStatus::Leased => self.leased += n,
-            JobStatus::Done => self.done += n,
-            JobStatus::Skipped => self.skipped += n,
-            JobStatus::Failed => self.failed += n,
-        }
-    }
-}
-
 /// A job whose state matters for a restart.
 #[derive(Debug, Clone, PartialEq)]
 pub struct KnownJob {
     pub id: u64,
-    pub status: JobStatus,
+    pub status: StateKind,
     pub attempts: u32,
     pub last_error: Option<String>,
     /// η_G of its result, if it has one.
@@ -176,7 +87,7 @@ pub struct Loaded {
     /// Per job id − 1: (chain index, rung).
     pub jobs: Vec<(u32, u16)>,
     /// Per job id − 1: the stored state.
-    pub job_states: Vec<JobStatus>,
+    pub job_states: Vec<StateKind>,
     /// Stored V_c by chain index: (V_c m/s, censored).
     pub critical: HashMap<u32, (f64, bool)>,
     /// Jobs whose state matters for a restart.
@@ -188,7 +99,7 @@ pub struct Loaded {
 #[derive(Debug, Clone, PartialEq)]
 pub struct JobUpdate {
     pub id: u64,
-    pub status: JobStatus,
+    pub status: StateKind,
     /// `None`: keep the stored count.
     pub attempts: Option<u32>,
     pub owner: Option<u64>,

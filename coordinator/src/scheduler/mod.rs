@@ -1,0 +1,222 @@
+//! The campaign scheduler as a synchronous state machine with an explicit `now` (in the manner of
+//! HyperQueue's `tako`, see docs/architecture.md): no sockets, no clock, no database, so every rule is
+//! unit-tested directly. The coordinator's async shell feeds it requests and persists what it returns.
+//!
+//! Units of work: a *chain* is one (scenario, record) with its ladder of driving speeds; a *job* is one
+//! (chain, speed). Each scenario runs records 0..quota, and a quota can grow while the campaign runs.
+//! This file holds the [`Scheduler`] type, its job table and counts; the rules live by concern:
+//!
+//! - `ladder.rs`: results climb a chain's ladder (release of the next rung, stop at the first accident)
+//!   and decide its critical speed V_c, censored or zero.
+//! - `lease.rs`: leases, heartbeats, releases, expiry, failures and retries, with the deadline index.
+//! - `ready.rs`: the ready index, ordered by (record, scenario, speed).
+//! - [`order`], one file per order: which ready jobs a lease takes (the campaign's
+//!   `policy.lease_order`; by default early records of every scenario first, with affinity to the
+//!   worker's held wind records).
+//! - `restore.rs`: rebuilding the state from the store, and the journal of changes to persist.
+//! - `state.rs`: jobs, their states and store codes, counts, settings.
+
+mod ladder;
+mod lease;
+pub mod order;
+pub mod ready;
+mod restore;
+mod state;
+
+use std::collections::{BTreeSet, HashMap};
+
+pub use ready::{MAX_RECORDS, MAX_SCENARIOS, MAX_SPEEDS};
+pub use state::{
+    CriticalSpeed, JobKey, JobState, Lease, LeaseOrder, Millis, Policy, ReportOutcome, StateCounts,
+    StateKind, UnknownState,
+};
+
+use ready::ReadyIndex;
+
+/// The scheduler state.
+pub struct Scheduler {
+    policy: Policy,
+    speeds: u16,
+    /// Per chain: (scenario, record).
+    chains: Vec<(u32, u64)>,
+    /// Wind record id of each scenario's records: chains of scenarios with the same id share records.
+    wind_group: Vec<u32>,
+    quota: Vec<u64>,
+    /// Job states, dense: `jobs[chain * speeds + speed]`.
+    jobs: Vec<JobState>,
+    /// Ready jobs by (record, scenario, speed).
+    ready: ReadyIndex,
+    /// Lease deadlines, so that expiry costs O(expired) instead of a scan of every job.
+    deadlines: BTreeSet<(Millis, JobKey)>,
+    critical: HashMap<u32, CriticalSpeed>,
+    chain_of: HashMap<(u32, u64), u32>,
+    /// Jobs by state.
+    counts: StateCounts,
+    changed_jobs: Vec<JobKey>,
+    changed_chains: Vec<u32>,
+    /// Attempts of waiting jobs while [`Scheduler::restore`] walks the ladders.
+    restored_attempts: HashMap<JobKey, u32>,
+}
+
+impl Scheduler {
+    /// A campaign with `wind_group[s]` the wind-record group of scenario s, `quota[s]` its records and
+    /// `speeds` rungs per ladder.
+    ///
+    /// Panics beyond [`MAX_SCENARIOS`] scenarios or [`MAX_SPEEDS`] speeds (the store refuses such
+    /// campaigns first).
+    pub fn new(policy: Policy, wind_group: Vec<u32>, quota: Vec<u64>, speeds: u16) -> Self {
+        assert!(
+            wind_group.len() < MAX_SCENARIOS && (speeds as usize) < MAX_SPEEDS,
+            "the scheduler takes fewer than {MAX_SCENARIOS} scenarios and {MAX_SPEEDS} speeds"
+        );
+        let mut s = Scheduler {
+            policy,
+            speeds,
+            chains: Vec::new(),
+            wind_group,
+            quota: vec![0; quota.len()],
+            jobs: Vec::new(),
+            ready: ReadyIndex::default(),
+            deadlines: BTreeSet::new(),
+            critical: HashMap::new(),
+            chain_of: HashMap::new(),
+            counts: StateCounts::default(),
+            changed_jobs: Vec::new(),
+            changed_chains: Vec::new(),
+            restored_attempts: HashMap::new(),
+        };
+        for (sc, q) in quota.into_iter().enumerate() {
+            s.grow_quota(sc as u32, q);
+        }
+        s
+    }
+
+    /// Raises scenario `sc`'s record quota to `records` (never lowers it); new chains are released.
+    pub fn grow_quota(&mut self, sc: u32, records: u64) {
+        let old = self.quota[sc as usize];
+        let records = records.min(MAX_RECORDS);
+        for r in old..records {
+            let chain = self.chains.len() as u32;
+            self.chains.push((sc, r));
+            self.chain_of.insert((sc, r), chain);
+            for sp in 0..self.speeds {
+                let released = sp == 0 || !self.policy.stop_at_first_accident;
+                let st = if released {
+                    JobState::Ready { attempts: 0 }
+                } else {
+                    JobState::Waiting
+                };
+                if released {
+                    self.push_ready(JobKey { chain, speed: sp });
+                }
+                self.set(JobKey { chain, speed: sp }, st);
+            }
+        }
+        self.quota[sc as usize] = self.quota[sc as usize].max(records);
+    }
+
+    /// The chain of (scenario, record).
+    pub fn chain(&self, scenario: u32, record: u64) -> Option<u32> {
+        self.chain_of.get(&(scenario, record)).copied()
+    }
+
+    /// (scenario, record) of a chain.
+    pub fn chain_info(&self, chain: u32) -> (u32, u64) {
+        self.chains[chain as usize]
+    }
+
+    pub fn state(&self, job: JobKey) -> Option<&JobState> {
+        self.job(job)
+    }
+
+    /// The wind record (group, record) of a chain.
+    pub fn wind_record(&self, chain: u32) -> (u32, u64) {
+        let (sc, r) = self.chains[chain as usize];
+        (self.wind_group[sc as usize], r)
+    }
+
+    fn index(&self, k: JobKey) -> usize {
+        k.chain as usize * self.speeds as usize + k.speed as usize
+    }
+
+    fn job(&self, k: JobKey) -> Option<&JobState> {
+        if k.speed >= self.speeds {
+            return None;
+        }
+        self.jobs.get(self.index(k))
+    }
+
+    fn job_mut(&mut self, k: JobKey) -> Option<&mut JobState> {
+        if k.speed >= self.speeds {
+            return None;
+        }
+        let i = self.index(k);
+        self.jobs.get_mut(i)
+    }
+
+    /// Sets a job's state, keeping the counts and journalling the change.
+    fn set(&mut self, job: JobKey, st: JobState) {
+        let i = self.index(job);
+        if i >= self.jobs.len() {
+            self.counts.waiting += i + 1 - self.jobs.len();
+            self.jobs.resize(i + 1, JobState::Waiting);
+        }
+        *self.counts.get_mut(st.kind()) += 1;
+        let old = std::mem::replace(&mut self.jobs[i], st);
+        *self.counts.get_mut(old.kind()) -= 1;
+        self.changed_jobs.push(job);
+    }
+
+    /// V_c of a chain once its ladder has decided it.
+    pub fn critical_speed(&self, chain: u32) -> Option<CriticalSpeed> {
+        self.critical.get(&chain).copied()
+    }
+
+    /// Jobs by state.
+    pub fn counts(&self) -> StateCounts {
+        self.counts
+    }
+
+    /// Whether nothing is left to run.
+    pub fn finished(&self) -> bool {
+        self.counts.open() == 0
+    }
+}
+
+/// What the tests of every part share.
+#[cfg(test)]
+mod testing {
+    use std::collections::HashSet;
+
+    use super::{LeaseOrder, Policy};
+
+    pub fn policy(stop: bool) -> Policy {
+        Policy {
+            stop_at_first_accident: stop,
+            lease_ms: 1000,
+            max_attempts: 3,
+            lease_order: LeaseOrder::default(),
+        }
+    }
+
+    pub fn none() -> HashSet<(u32, u64)> {
+        HashSet::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testing::{none, policy};
+    use super::*;
+
+    #[test]
+    fn quotas_grow_while_running() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 2);
+        let l = s.lease(1, 0, 5, &none());
+        assert_eq!(l.len(), 1);
+        s.grow_quota(0, 3);
+        s.grow_quota(0, 2); // never lowers
+        assert_eq!(s.counts().ready, 2, "records 1 and 2 released");
+        assert!(s.chain(0, 2).is_some() && s.chain(0, 3).is_none());
+    }
+}
