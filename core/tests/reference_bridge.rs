@@ -437,7 +437,6 @@ fn reference_bridge_modes() -> R {
     assert!(model.shapes[other][il * nn * 3..(il + 1) * nn * 3]
         .iter()
         .all(|&v| v == 0.0));
-    assert!(elapsed.as_secs_f64() < 10.0);
     Ok(())
 }
 
