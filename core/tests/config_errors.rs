@@ -97,3 +97,30 @@ fn paper_files_parse_with_the_paper_layout() {
     assert_eq!(c.spec.wind, wvbi_core::config::WindSettings::default());
     assert_eq!(c.spec.road, wvbi_core::config::RoadSettings::default());
 }
+
+fn with_table(extra: &str, table: &str, text: &str) -> Result<Campaign, ConfigError> {
+    wvbi_core::CampaignSources {
+        campaign_name: "c.toml".into(),
+        campaign_text: format!("{HEAD}{extra}"),
+        bridge_name: "small.toml".into(),
+        bridge_text: SMALL_BRIDGE.into(),
+        tables: vec![(table.into(), text.into())],
+    }
+    .build()
+}
+
+#[test]
+fn table_errors_name_the_table_once_and_the_line() {
+    let e = err_text(with_table(
+        "[solver]\ndeck_coefficients = \"deck.csv\"\n",
+        "deck.csv",
+        "alpha_deg,C_D,C_L,C_M\n0,1,2,3\n1,2,3\n",
+    ));
+    assert_eq!(e, "deck.csv:3: expected 4 numbers, found `1,2,3`");
+    let e = err_text(with_table(
+        "[road]\ncoherence = \"table\"\ncoherence_table = \"coh.csv\"\n",
+        "coh.csv",
+        "n,gamma\n0.0,1.0\n0.5,0.4\n0.2,0.1\n",
+    ));
+    assert_eq!(e, "coh.csv:4: n must increase");
+}

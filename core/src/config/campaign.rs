@@ -342,12 +342,7 @@ impl Campaign {
             1e6,
         )?;
         let deck_coefficients = match &sv.deck_coefficients {
-            Some(t) => crate::loads::DeckCoefficients::parse(t, table(t)?).map_err(|m| {
-                ConfigError::Parse {
-                    file: t.clone(),
-                    message: m,
-                }
-            })?,
+            Some(t) => crate::loads::DeckCoefficients::parse(t, table(t)?)?,
             None => crate::loads::DeckCoefficients::generic(),
         };
         let modal_model_text = match &sv.modal_model {
@@ -364,14 +359,7 @@ impl Campaign {
                 ));
             }
             let vf = crate::vehicle::VehicleFile::parse(&v.file, table(&v.file)?)?;
-            let coeffs = |t: &str| {
-                crate::loads::VehicleCoefficients::parse(t, table(t)?).map_err(|m| {
-                    ConfigError::Parse {
-                        file: t.to_string(),
-                        message: m,
-                    }
-                })
-            };
+            let coeffs = |t: &str| crate::loads::VehicleCoefficients::parse(t, table(t)?);
             let aero = match &v.aero_table {
                 Some(t) => coeffs(t)?,
                 None => crate::loads::VehicleCoefficients::generic(),
@@ -592,33 +580,32 @@ fn parse_coherence_table(file: &str, text: &str) -> Result<Vec<(f64, f64)>, Conf
         match parsed {
             Some((Ok(n), Ok(g))) => {
                 if !(0.0..=1.0).contains(&g) || !n.is_finite() || n < 0.0 {
-                    return Err(ConfigError::invalid(
+                    return Err(ConfigError::line(
                         file,
-                        format!("line {}", i + 1),
+                        i + 1,
                         format!("n = {n}, γ = {g}: need n ≥ 0 and 0 ≤ γ ≤ 1"),
                     ));
                 }
                 if pts.last().is_some_and(|p| p.0 >= n) {
-                    return Err(ConfigError::invalid(
-                        file,
-                        format!("line {}", i + 1),
-                        "n must increase",
-                    ));
+                    return Err(ConfigError::line(file, i + 1, "n must increase"));
                 }
                 pts.push((n, g));
             }
             _ if pts.is_empty() && i == 0 => {} // header
             _ => {
-                return Err(ConfigError::invalid(
+                return Err(ConfigError::line(
                     file,
-                    format!("line {}", i + 1),
+                    i + 1,
                     format!("`{line}`: expected two numbers `n, gamma`"),
                 ))
             }
         }
     }
     if pts.is_empty() {
-        return Err(ConfigError::invalid(file, "table", "has no rows"));
+        return Err(ConfigError::Parse {
+            file: file.into(),
+            message: "has no rows".into(),
+        });
     }
     Ok(pts)
 }

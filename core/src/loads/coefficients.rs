@@ -14,7 +14,9 @@ pub const GENERIC_DECK_CSV: &str = include_str!("../../../examples/aero/generic_
 pub const GENERIC_VEHICLE_CSV: &str =
     include_str!("../../../examples/aero/generic_high_sided_vehicle.csv");
 
-fn parse_table(file: &str, text: &str, header: &[&str]) -> Result<Vec<Vec<f64>>, String> {
+use crate::error::ConfigError;
+
+fn parse_table(file: &str, text: &str, header: &[&str]) -> Result<Vec<Vec<f64>>, ConfigError> {
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut seen_header = false;
     for (i, line) in text.lines().enumerate() {
@@ -25,10 +27,10 @@ fn parse_table(file: &str, text: &str, header: &[&str]) -> Result<Vec<Vec<f64>>,
         let cols: Vec<&str> = l.split(',').map(str::trim).collect();
         if !seen_header {
             if cols != header {
-                return Err(format!(
-                    "{file}:{}: header `{l}`; expected `{}`",
+                return Err(ConfigError::line(
+                    file,
                     i + 1,
-                    header.join(",")
+                    format!("header `{l}`; expected `{}`", header.join(",")),
                 ));
             }
             seen_header = true;
@@ -38,21 +40,28 @@ fn parse_table(file: &str, text: &str, header: &[&str]) -> Result<Vec<Vec<f64>>,
         match v {
             Ok(v) if v.len() == header.len() && v.iter().all(|x| x.is_finite()) => {
                 if rows.last().is_some_and(|r| r[0] >= v[0]) {
-                    return Err(format!("{file}:{}: {} must increase", i + 1, header[0]));
+                    return Err(ConfigError::line(
+                        file,
+                        i + 1,
+                        format!("{} must increase", header[0]),
+                    ));
                 }
                 rows.push(v);
             }
             _ => {
-                return Err(format!(
-                    "{file}:{}: expected {} numbers, found `{l}`",
+                return Err(ConfigError::line(
+                    file,
                     i + 1,
-                    header.len()
+                    format!("expected {} numbers, found `{l}`", header.len()),
                 ))
             }
         }
     }
     if rows.len() < 2 {
-        return Err(format!("{file}: needs at least two rows"));
+        return Err(ConfigError::Parse {
+            file: file.into(),
+            message: "needs at least two rows".into(),
+        });
     }
     Ok(rows)
 }
@@ -95,7 +104,7 @@ pub struct DeckCoefficientsAt {
 }
 
 impl DeckCoefficients {
-    pub fn parse(file: &str, text: &str) -> Result<Self, String> {
+    pub fn parse(file: &str, text: &str) -> Result<Self, ConfigError> {
         Ok(DeckCoefficients {
             rows: parse_table(file, text, &["alpha_deg", "C_D", "C_L", "C_M"])?,
         })
@@ -141,14 +150,21 @@ pub struct VehicleCoefficientsAt {
 }
 
 impl VehicleCoefficients {
-    pub fn parse(file: &str, text: &str) -> Result<Self, String> {
+    pub fn parse(file: &str, text: &str) -> Result<Self, ConfigError> {
         let rows = parse_table(
             file,
             text,
             &["psi_deg", "C_D", "C_S", "C_L", "C_Y", "C_P", "C_R"],
         )?;
         if rows[0][0] > 0.0 || rows[rows.len() - 1][0] < 180.0 {
-            return Err(format!("{file}: psi_deg must cover 0 to 180"));
+            return Err(ConfigError::Parse {
+                file: file.into(),
+                message: format!(
+                    "psi_deg covers {} to {}; it must cover 0 to 180",
+                    rows[0][0],
+                    rows[rows.len() - 1][0]
+                ),
+            });
         }
         Ok(VehicleCoefficients { rows })
     }
@@ -201,9 +217,30 @@ mod tests {
             "psi_deg,C_D,C_S,C_L,C_Y,C_P,C_R\n0,1,1,1,1,1,1\n90,1,1,1,1,1,1\n"
         )
         .unwrap_err()
+        .to_string()
         .contains("0 to 180"));
         let e = DeckCoefficients::parse("d.csv", "alpha_deg,C_D,C_L,C_M\n0,1,2,3\n1,2,x,4\n")
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("d.csv:3:"), "{e}");
+    }
+
+    #[test]
+    fn errors_name_the_file_once_and_the_line() {
+        let e = DeckCoefficients::parse("d.csv", "# deck\nalpha_deg,C_D,C_L\n0,1,2\n")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "d.csv:2: header `alpha_deg,C_D,C_L`; expected `alpha_deg,C_D,C_L,C_M`"
+        );
+        let e = DeckCoefficients::parse("d.csv", "alpha_deg,C_D,C_L,C_M\n0,1,2,3\n1,2,3\n")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "d.csv:3: expected 4 numbers, found `1,2,3`");
+        let e = DeckCoefficients::parse("d.csv", "alpha_deg,C_D,C_L,C_M\n0,1,2,3\n")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "d.csv: needs at least two rows");
     }
 }
