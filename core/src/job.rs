@@ -10,7 +10,7 @@
 use crate::config::{Campaign, Direction, Kernels};
 use crate::loads::deck::{deck_wind_loads, DeckAero, DeckWindLoads};
 use crate::loads::vehicle::VehicleWind;
-use crate::modal::ModalModel;
+use crate::modal::{ModalError, ModalModel};
 use crate::road::{RoadGenerator, RoadProfile};
 use crate::seeds::{road_record_seed, wind_record_seed};
 use crate::solver::{
@@ -56,13 +56,19 @@ pub fn samples_for(c: &Campaign, slowest: f64) -> usize {
 }
 
 /// The modal model a campaign uses: `solver.modal_model` when given, the bridge file's FE model
-/// otherwise; modes above `solver.mode_cap_hz` (and beyond `solver.max_modes`) dropped.
-pub fn campaign_modal_model(c: &Campaign) -> Result<ModalModel, String> {
+/// otherwise; modes above `solver.mode_cap_hz` (and beyond `solver.max_modes`) dropped. Errors name the
+/// modal file, or the bridge file whose FE model failed.
+pub fn campaign_modal_model(c: &Campaign) -> Result<ModalModel, ModalError> {
     let mut m = match &c.modal_model_text {
         Some((name, text)) => crate::modal::native::from_json(name, text)?,
         None => {
             let spec = c.bridge.spec.structure.clone().unwrap_or_default();
-            crate::modal::fe::reference_modes(&c.bridge, &spec)?.0
+            crate::modal::fe::reference_modes(&c.bridge, &spec)
+                .map_err(|e| ModalError::Bridge {
+                    file: c.bridge_file.clone(),
+                    source: Box::new(e),
+                })?
+                .0
         }
     };
     m.truncate(c.spec.solver.mode_cap_hz, c.spec.solver.max_modes);

@@ -26,3 +26,4 @@ pub use config::{Bridge, Campaign, CampaignSources};
 /// The solver version every result records: the crate version.
 pub const SOLVER_VERSION: &str = env!("CARGO_PKG_VERSION");
 pub use error::{ConfigError, InputError};
+pub use modal::{EigenError, ModalError, ModelError};

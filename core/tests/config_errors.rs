@@ -124,3 +124,29 @@ fn table_errors_name_the_table_once_and_the_line() {
     ));
     assert_eq!(e, "coh.csv:4: n must increase");
 }
+
+#[test]
+fn modal_model_errors_name_the_file() {
+    let c = with_table(
+        "[solver]\nmodal_model = \"m.json\"\n",
+        "m.json",
+        "{\"format\": \"wvbi-modal-v1\", \"name\": \"x\", \"girders\": [], \"modes\": [], \"extra\": 1}",
+    )
+    .expect("the campaign itself is valid");
+    let e = wvbi_core::job::campaign_modal_model(&c)
+        .expect_err("unknown field")
+        .to_string();
+    assert!(
+        e.starts_with("m.json:1: column ") && e.contains("extra"),
+        "{e}"
+    );
+    let bridge = format!("{SMALL_BRIDGE}[structure.haunch]\npiers = [\"P9\"]\n");
+    let c = Campaign::from_texts("c.toml", HEAD, "small.toml", &bridge).expect("valid campaign");
+    let e = wvbi_core::job::campaign_modal_model(&c)
+        .expect_err("unknown pier")
+        .to_string();
+    assert_eq!(
+        e,
+        "small.toml: structure.haunch.piers: unknown pier `P9`; allowed: P1 to P4"
+    );
+}

@@ -7,7 +7,7 @@ use std::f64::consts::PI;
 use nalgebra::{DMatrix, SymmetricEigen};
 use wvbi_core::modal::eigen::{self, SymBand, Want};
 use wvbi_core::modal::fe::{self, BeamLine, DofGroup, SectionProps, StructureSpec};
-use wvbi_core::modal::ModeKind;
+use wvbi_core::modal::{ModalError, ModeKind};
 use wvbi_core::Bridge;
 
 type R = Result<(), Box<dyn std::error::Error>>;
@@ -258,7 +258,7 @@ fn eigen_solver_matches_dense_generalized_solve() -> R {
 }
 
 /// max |ΦᵀMΦ − I| with the assembled FE mass matrix.
-fn orthonormality(line: &BeamLine, vectors: &[Vec<f64>]) -> Result<f64, String> {
+fn orthonormality(line: &BeamLine, vectors: &[Vec<f64>]) -> Result<f64, ModalError> {
     let a = line.assemble()?;
     let free: Vec<Vec<f64>> = vectors
         .iter()
@@ -454,7 +454,10 @@ fn structure_spec_toml() -> R {
     let bridge = reference_bridge()?;
     let mut bad = StructureSpec::default();
     bad.haunch.piers = vec!["P20".into()];
-    let e = bad.validate(&bridge).err().unwrap_or_default();
-    assert!(e.contains("P20") && e.contains("P19"), "{e}");
+    let e = bad.validate(&bridge).expect_err("unknown pier").to_string();
+    assert!(
+        e.starts_with("structure.haunch.piers:") && e.contains("P20") && e.contains("P19"),
+        "{e}"
+    );
     Ok(())
 }

@@ -443,7 +443,8 @@ fn modal_files_round_trip() {
         "{\"format\": \"other\", \"name\": \"x\", \"girders\": [], \"modes\": []}"
     )
     .unwrap_err()
-    .contains("bad.json"));
+    .to_string()
+    .starts_with("bad.json: format:"));
     // An MDyn folder written from the same beam reads back to the same model.
     let x = &m.girders[0].x;
     let nodes: String = x

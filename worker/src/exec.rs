@@ -142,7 +142,7 @@ impl Executor {
     /// Builds the campaign and its modal model; `cache_bytes` bounds the record caches.
     pub fn new(sources: &CampaignSources, cache_bytes: usize) -> Result<Self, String> {
         let campaign = sources.build().map_err(|e| e.to_string())?;
-        let modal = job::campaign_modal_model(&campaign)?;
+        let modal = job::campaign_modal_model(&campaign).map_err(|e| e.to_string())?;
         let samples = record_samples(&campaign);
         Ok(Executor {
             samples,

@@ -268,6 +268,8 @@ pub struct Campaign {
     pub deck_coefficients: crate::loads::DeckCoefficients,
     /// The text of `solver.modal_model`, when given.
     pub modal_model_text: Option<(String, String)>,
+    /// The bridge file's name as the campaign sources give it (for messages).
+    pub bridge_file: String,
 }
 
 impl Campaign {
@@ -403,6 +405,7 @@ impl Campaign {
             vehicles,
             deck_coefficients,
             modal_model_text,
+            bridge_file: src.bridge_name.clone(),
         })
     }
 

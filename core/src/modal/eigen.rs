@@ -24,6 +24,8 @@
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
+use super::EigenError;
+
 /// A real symmetric band matrix: entries (i, j) with |i − j| ≤ `kd` are stored (lower band, by rows).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SymBand {
@@ -173,7 +175,7 @@ pub struct Ldlt {
 impl Ldlt {
     /// Factors A = L D Lᵀ. Fails on a zero (|d| ≤ 1e-14·|a_ii|, or non-finite) pivot, which means a shift
     /// at an eigenvalue or a singular matrix.
-    pub fn factor(a: &SymBand) -> Result<Self, String> {
+    pub fn factor(a: &SymBand) -> Result<Self, EigenError> {
         let (n, kd) = (a.n, a.kd);
         let w = kd + 1;
         let at = |i: usize, j: usize| i * w + (kd + j) - i;
@@ -196,9 +198,7 @@ impl Ldlt {
                 d -= t[j - j0] * f[at(i, j)];
             }
             if !d.is_finite() || d.abs() <= 1e-14 * aii.abs().max(f64::MIN_POSITIVE) {
-                return Err(format!(
-                    "zero pivot at row {i} of the LDLᵀ factorization (singular matrix or shift at an eigenvalue)"
-                ));
+                return Err(EigenError::ZeroPivot { row: i });
             }
             f[at(i, i)] = d;
         }
@@ -242,19 +242,21 @@ impl Ldlt {
 /// Sturm-sequence count: the number of eigenvalues of K φ = λ M φ below `lambda` (negative pivots of
 /// LDLᵀ(K − λM)). If `lambda` hits an eigenvalue to rounding (zero pivot) it is raised by a relative
 /// 1e-11, 1e-10, … so that an eigenvalue equal to `lambda` counts.
-pub fn sturm_count(k: &SymBand, m: &SymBand, lambda: f64) -> Result<usize, String> {
+pub fn sturm_count(k: &SymBand, m: &SymBand, lambda: f64) -> Result<usize, EigenError> {
     let mut mu = lambda;
-    let mut last = String::new();
+    let mut row = 0;
     for attempt in 0..6 {
         match Ldlt::factor(&k.combine(1.0, m, -mu)) {
             Ok(f) => return Ok(f.negative_pivots()),
             Err(e) => {
-                last = e;
+                if let EigenError::ZeroPivot { row: r } = e {
+                    row = r;
+                }
                 mu = lambda + lambda.abs().max(1e-300) * 10f64.powi(attempt - 11);
             }
         }
     }
-    Err(format!("Sturm count at λ = {lambda}: {last}"))
+    Err(EigenError::Sturm { lambda, row })
 }
 
 /// Which eigenpairs [`solve`] looks for.
@@ -501,7 +503,7 @@ fn rayleigh_ritz(
     k: &SymBand,
     m: &SymBand,
     vecs: &[Vec<f64>],
-) -> Result<(Vec<f64>, Vec<Vec<f64>>), String> {
+) -> Result<(Vec<f64>, Vec<Vec<f64>>), EigenError> {
     let n = k.n();
     let nv = vecs.len();
     if nv == 0 {
@@ -519,21 +521,28 @@ fn rayleigh_ritz(
     let b = DMatrix::from_fn(nv, nv, |i, j| {
         0.5 * (dot(&vecs[i], &mv[j]) + dot(&vecs[j], &mv[i]))
     });
-    let chol = nalgebra::Cholesky::new(b)
-        .ok_or("Rayleigh–Ritz: the locked vectors are not M-independent")?;
+    let chol = nalgebra::Cholesky::new(b).ok_or(EigenError::RayleighRitz {
+        reason: "the locked vectors are not M-independent",
+    })?;
     let l = chol.l();
     let x = l
         .solve_lower_triangular(&a)
-        .ok_or("Rayleigh–Ritz: singular Cholesky factor")?;
+        .ok_or(EigenError::RayleighRitz {
+            reason: "singular Cholesky factor",
+        })?;
     let c = l
         .solve_lower_triangular(&x.transpose())
-        .ok_or("Rayleigh–Ritz: singular Cholesky factor")?;
+        .ok_or(EigenError::RayleighRitz {
+            reason: "singular Cholesky factor",
+        })?;
     let c = (&c + c.transpose()) * 0.5;
     let eig = SymmetricEigen::new(c);
     let z = l
         .transpose()
         .solve_upper_triangular(&eig.eigenvectors)
-        .ok_or("Rayleigh–Ritz: singular Cholesky factor")?;
+        .ok_or(EigenError::RayleighRitz {
+            reason: "singular Cholesky factor",
+        })?;
     let mut order: Vec<usize> = (0..nv).collect();
     order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
     let values = order.iter().map(|&j| eig.eigenvalues[j]).collect();
@@ -551,13 +560,21 @@ fn rayleigh_ritz(
 }
 
 /// Eigenpairs of K φ = λ M φ (K, M symmetric band, K − σM positive definite): see the module docs.
-pub fn solve(k: &SymBand, m: &SymBand, want: Want, opts: &Options) -> Result<EigenPairs, String> {
+pub fn solve(
+    k: &SymBand,
+    m: &SymBand,
+    want: Want,
+    opts: &Options,
+) -> Result<EigenPairs, EigenError> {
     let n = k.n();
     if m.n() != n {
-        return Err(format!("K is {n} × {n} but M is {0} × {0}", m.n()));
+        return Err(EigenError::SizeMismatch { k: n, m: m.n() });
     }
     if opts.block_size == 0 || !(opts.tolerance > 0.0 && opts.tolerance < 1e-2) {
-        return Err("eigen options: block_size ≥ 1 and 0 < tolerance < 0.01 are needed".into());
+        return Err(EigenError::Options {
+            block_size: opts.block_size,
+            tolerance: opts.tolerance,
+        });
     }
     let empty = |sturm_count| EigenPairs {
         values: Vec::new(),
@@ -575,14 +592,16 @@ pub fn solve(k: &SymBand, m: &SymBand, want: Want, opts: &Options) -> Result<Eig
         return Ok(empty(0));
     }
     let sigma = opts.shift;
-    let fact = Ldlt::factor(&k.combine(1.0, m, -sigma))
-        .map_err(|e| format!("K − σM (σ = {sigma}) cannot be factored: {e}"))?;
+    let fact = Ldlt::factor(&k.combine(1.0, m, -sigma)).map_err(|e| match e {
+        EigenError::ZeroPivot { row } => EigenError::ShiftSingular { sigma, row },
+        other => other,
+    })?;
     let below_shift = fact.negative_pivots();
     if below_shift > 0 {
-        return Err(format!(
-            "K − σM (σ = {sigma}) is not positive definite: {below_shift} eigenvalue(s) lie below the shift \
-             (a mechanism or missing support?)"
-        ));
+        return Err(EigenError::NotPositiveDefinite {
+            sigma,
+            below: below_shift,
+        });
     }
     let mut rng = Rng(opts.seed);
     let mut locked: Vec<MVec> = Vec::new();
@@ -614,9 +633,11 @@ pub fn solve(k: &SymBand, m: &SymBand, want: Want, opts: &Options) -> Result<Eig
             break;
         }
         if runs > opts.max_restarts {
-            return Err(format!(
-                "eigen-solver: {have} of {need} eigenpairs found after {runs} Lanczos runs"
-            ));
+            return Err(EigenError::NotConverged {
+                found: have,
+                needed: need,
+                runs,
+            });
         }
         let more = need.saturating_sub(have).max(1);
         let p = opts.block_size;
@@ -665,9 +686,11 @@ pub fn solve(k: &SymBand, m: &SymBand, want: Want, opts: &Options) -> Result<Eig
             values.truncate(keep);
             vectors.truncate(keep);
             if keep != need {
-                return Err(format!(
-                    "eigen-solver: {keep} eigenvalues ≤ {cap} found, the Sturm count is {need}"
-                ));
+                return Err(EigenError::CountMismatch {
+                    found: keep,
+                    cap,
+                    sturm: need,
+                });
             }
             need
         }

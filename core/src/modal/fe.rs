@@ -83,7 +83,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::eigen::{self, SymBand, Want};
-use super::{Girder, ModalModel, Mode, ModeKind};
+use super::{Girder, ModalError, ModalModel, Mode, ModeKind};
 use crate::config::Bridge;
 
 /// DOFs per node and their order.
@@ -266,27 +266,37 @@ impl Default for CalibrationSpec {
     }
 }
 
-fn check(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
+fn structure_error(key: &str, message: impl Into<String>) -> ModalError {
+    ModalError::Structure {
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+fn check(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ModalError> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(format!("structure.{key} = {v}: allowed {lo} … {hi}"))
+        Err(structure_error(
+            key,
+            format!("{v} is out of range; allowed: {lo} to {hi}"),
+        ))
     }
 }
 
 /// Index of a pier by name (P1 = index 0).
-fn pier_index(bridge: &Bridge, key: &str, name: &str) -> Result<usize, String> {
+fn pier_index(bridge: &Bridge, key: &str, name: &str) -> Result<usize, ModalError> {
     let np = bridge.pier_x.len();
     name.strip_prefix('P')
         .and_then(|s| s.parse::<usize>().ok())
         .filter(|&i| (1..=np).contains(&i))
         .map(|i| i - 1)
-        .ok_or_else(|| format!("structure.{key}: unknown pier `{name}`; allowed: P1 … P{np}"))
+        .ok_or_else(|| structure_error(key, format!("unknown pier `{name}`; allowed: P1 to P{np}")))
 }
 
 impl StructureSpec {
     /// Checks ranges and pier names against the bridge.
-    pub fn validate(&self, bridge: &Bridge) -> Result<(), String> {
+    pub fn validate(&self, bridge: &Bridge) -> Result<(), ModalError> {
         check("element_length_m", self.element_length_m, 0.1, 100.0)?;
         check("youngs_modulus_pa", self.youngs_modulus_pa, 1e6, 1e13)?;
         check("poisson_ratio", self.poisson_ratio, 0.0, 0.49)?;
@@ -298,15 +308,21 @@ impl StructureSpec {
         check("section.web_thickness_m", s.web_thickness_m, 1e-3, 10.0)?;
         check("section.web_spacing_m", s.web_spacing_m, 0.1, 100.0)?;
         if s.top_slab_m + s.bottom_slab_m >= s.depth_m {
-            return Err("structure.section: top_slab_m + bottom_slab_m must be < depth_m".into());
+            return Err(structure_error(
+                "section",
+                "top_slab_m + bottom_slab_m must be < depth_m",
+            ));
         }
         for g in &bridge.spec.girders {
             if s.web_spacing_m + s.web_thickness_m > g.width_m {
-                return Err(format!(
-                    "structure.section: web_spacing_m + web_thickness_m = {} m exceeds the width {} m of girder {}",
-                    s.web_spacing_m + s.web_thickness_m,
-                    g.width_m,
-                    g.name
+                return Err(structure_error(
+                    "section",
+                    format!(
+                        "web_spacing_m + web_thickness_m = {} m exceeds the width {} m of girder {}",
+                        s.web_spacing_m + s.web_thickness_m,
+                        g.width_m,
+                        g.name
+                    ),
                 ));
             }
         }
@@ -314,10 +330,10 @@ impl StructureSpec {
         check("haunch.depth_m", h.depth_m, s.depth_m, 100.0)?;
         check("haunch.bottom_slab_m", h.bottom_slab_m, 1e-3, 10.0)?;
         if s.top_slab_m + h.bottom_slab_m >= h.depth_m {
-            return Err(
-                "structure.haunch: top_slab_m + haunch bottom_slab_m must be < haunch depth_m"
-                    .into(),
-            );
+            return Err(structure_error(
+                "haunch",
+                "top_slab_m + haunch bottom_slab_m must be < haunch depth_m",
+            ));
         }
         check("haunch.span_fraction", h.span_fraction, 1e-3, 1.0)?;
         check("haunch.exponent", h.exponent, 1.0, 10.0)?;
@@ -341,10 +357,10 @@ impl StructureSpec {
         )?;
         check("piers.modal_mass_fraction", p.modal_mass_fraction, 0.0, 1.0)?;
         if p.longitudinal_restraint.is_empty() {
-            return Err(
-                "structure.piers.longitudinal_restraint: needs at least one pier, or the deck slides freely"
-                    .into(),
-            );
+            return Err(structure_error(
+                "piers.longitudinal_restraint",
+                "needs at least one pier, or the deck slides freely",
+            ));
         }
         for n in &p.longitudinal_restraint {
             pier_index(bridge, "piers.longitudinal_restraint", n)?;
@@ -353,7 +369,7 @@ impl StructureSpec {
         check("max_frequency_hz", self.max_frequency_hz, 1e-3, 1e3)?;
         check("min_participation", self.min_participation, 0.0, 1.0)?;
         if self.max_modes == 0 {
-            return Err("structure.max_modes: must be ≥ 1".into());
+            return Err(structure_error("max_modes", "must be ≥ 1"));
         }
         check(
             "calibration.first_lateral_hz",
@@ -676,17 +692,21 @@ impl BeamLine {
     }
 
     /// Assembles K and M on the free DOFs (fixed DOFs eliminated, springs and lumped masses added).
-    pub fn assemble(&self) -> Result<Assembled, String> {
+    pub fn assemble(&self) -> Result<Assembled, ModalError> {
         let nn = self.n_nodes();
         if nn < 2 || self.sections.len() != nn - 1 {
-            return Err("a beam line needs ≥ 2 nodes and one section per element".into());
+            return Err(ModalError::BeamLine {
+                reason: "needs ≥ 2 nodes and one section per element",
+            });
         }
         if self
             .x
             .windows(2)
             .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
         {
-            return Err("beam line node x must be strictly increasing".into());
+            return Err(ModalError::BeamLine {
+                reason: "node x must be strictly increasing",
+            });
         }
         let mut map = vec![usize::MAX; nn * DOF_PER_NODE];
         let mut dofs = Vec::new();
@@ -784,7 +804,7 @@ impl BeamLine {
 
     /// The lowest mode whose DOFs all belong to `group` (λ = ω², full 6-DOF vector), or `None` if the
     /// line has no free DOF of that group.
-    pub fn lowest(&self, group: DofGroup) -> Result<Option<(f64, Vec<f64>)>, String> {
+    pub fn lowest(&self, group: DofGroup) -> Result<Option<(f64, Vec<f64>)>, ModalError> {
         let a = self.assemble()?;
         let mut best: Option<(f64, Vec<f64>)> = None;
         for idx in Self::components(&a) {
@@ -807,7 +827,7 @@ impl BeamLine {
 
     /// Every mode with frequency ≤ `max_frequency_hz`, each DOF group solved separately, the total
     /// checked against the Sturm count of the full line.
-    pub fn modes(&self, max_frequency_hz: f64) -> Result<LineModes, String> {
+    pub fn modes(&self, max_frequency_hz: f64) -> Result<LineModes, ModalError> {
         let a = self.assemble()?;
         let cap = omega2(max_frequency_hz);
         let sturm = eigen::sturm_count(&a.k, &a.m, cap)?;
@@ -828,10 +848,11 @@ impl BeamLine {
             }
         }
         if found.len() != sturm {
-            return Err(format!(
-                "FE line: {} modes ≤ {max_frequency_hz} Hz found, the Sturm count of the full line is {sturm}",
-                found.len()
-            ));
+            return Err(ModalError::ModeCount {
+                found: found.len(),
+                max_frequency_hz,
+                sturm,
+            });
         }
         found.sort_by(|x, y| x.0.total_cmp(&y.0));
         // Mass products, kinetic-energy groups, participation and orthonormality.
@@ -932,10 +953,13 @@ pub struct Calibration {
 
 /// Scales the line's EI_y and EI_z so that its first vertical and lateral modes have the target
 /// frequencies (module docs). Targets of 0 leave the scale at 1.
-pub fn calibrate(line: &mut BeamLine, targets: &CalibrationSpec) -> Result<Calibration, String> {
+pub fn calibrate(
+    line: &mut BeamLine,
+    targets: &CalibrationSpec,
+) -> Result<Calibration, ModalError> {
     line.vertical_scale = 1.0;
     line.lateral_scale = 1.0;
-    let missing = |what: &str| format!("calibration: the FE line has no {what} mode");
+    let missing = |kind: &'static str| ModalError::CalibrationNoMode { kind };
     let (lv0, _) = line
         .lowest(DofGroup::Vertical)?
         .ok_or_else(|| missing("vertical"))?;
@@ -951,16 +975,15 @@ pub fn calibrate(line: &mut BeamLine, targets: &CalibrationSpec) -> Result<Calib
         let (mut s, mut lam, mut phi) = (1.0, ll0, phi0);
         while (lam / target - 1.0).abs() > 1e-12 {
             if iterations >= 60 {
-                return Err(format!(
-                    "calibration: the lateral stiffness scale did not converge (first lateral {} Hz, target {} Hz)",
-                    hz(lam),
-                    targets.first_lateral_hz
-                ));
+                return Err(ModalError::CalibrationDiverged {
+                    first_lateral_hz: hz(lam),
+                    target_hz: targets.first_lateral_hz,
+                });
             }
             // λ(s) = s·a + b with a = φᵀK_deckφ (unscaled), b = φᵀK_springφ.
             let deck = (lam - line.lateral_spring_energy(&phi)) / s;
             if deck.is_nan() || deck <= 0.0 {
-                return Err("calibration: the lateral mode has no deck bending energy".into());
+                return Err(ModalError::CalibrationNoBending);
             }
             s = (s + (target - lam) / deck).max(s / 10.0);
             line.lateral_scale = s;
@@ -983,7 +1006,7 @@ pub fn calibrate(line: &mut BeamLine, targets: &CalibrationSpec) -> Result<Calib
 
 /// Haunch shape η(x) ∈ [0, 1] at x: (1 − s/L_h)^e near a haunch pier (the largest over the haunch
 /// piers), 0 elsewhere (module docs).
-pub fn haunch_shape(bridge: &Bridge, spec: &StructureSpec, x: f64) -> Result<f64, String> {
+pub fn haunch_shape(bridge: &Bridge, spec: &StructureSpec, x: f64) -> Result<f64, ModalError> {
     let h = &spec.haunch;
     let px = &bridge.pier_x;
     let mut eta: f64 = 0.0;
@@ -1011,13 +1034,13 @@ pub fn haunch_shape(bridge: &Bridge, spec: &StructureSpec, x: f64) -> Result<f64
 }
 
 /// Girder depth at x, m: `section.depth_m` rising to `haunch.depth_m` at the haunch piers.
-pub fn girder_depth(bridge: &Bridge, spec: &StructureSpec, x: f64) -> Result<f64, String> {
+pub fn girder_depth(bridge: &Bridge, spec: &StructureSpec, x: f64) -> Result<f64, ModalError> {
     let d0 = spec.section.depth_m;
     Ok(d0 + (spec.haunch.depth_m - d0) * haunch_shape(bridge, spec, x)?)
 }
 
 /// The box section at x: depth and bottom slab thickness follow the haunch shape.
-fn section_at(bridge: &Bridge, spec: &StructureSpec, x: f64) -> Result<BoxSectionSpec, String> {
+fn section_at(bridge: &Bridge, spec: &StructureSpec, x: f64) -> Result<BoxSectionSpec, ModalError> {
     let eta = haunch_shape(bridge, spec, x)?;
     let mut s = spec.section.clone();
     s.depth_m += (spec.haunch.depth_m - s.depth_m) * eta;
@@ -1030,13 +1053,13 @@ pub fn reference_line(
     bridge: &Bridge,
     spec: &StructureSpec,
     girder: usize,
-) -> Result<BeamLine, String> {
+) -> Result<BeamLine, ModalError> {
     spec.validate(bridge)?;
     let g = bridge
         .spec
         .girders
         .get(girder)
-        .ok_or_else(|| format!("no girder {girder}"))?;
+        .ok_or(ModalError::NoGirder { index: girder })?;
     let width = g.width_m;
     let px = &bridge.pier_x;
     let mut x = vec![0.0];
@@ -1092,10 +1115,10 @@ pub fn reference_line(
         }
         let h = bridge.deck_height(px[i]) - girder_depth(bridge, spec, px[i])?;
         if h < 1.0 {
-            return Err(format!(
-                "pier P{}: height {h:.2} m (deck height minus girder depth) is below 1 m",
-                i + 1
-            ));
+            return Err(ModalError::PierHeight {
+                pier: i + 1,
+                height_m: h,
+            });
         }
         let pier_mass = p.modal_mass_fraction * rho * bt * bl * h;
         line.springs[node][V] = 3.0 * e * i_t / h.powi(3);
@@ -1113,7 +1136,7 @@ pub fn calibrated_line(
     bridge: &Bridge,
     spec: &StructureSpec,
     girder: usize,
-) -> Result<(BeamLine, Calibration), String> {
+) -> Result<(BeamLine, Calibration), ModalError> {
     let mut line = reference_line(bridge, spec, girder)?;
     let c = calibrate(&mut line, &spec.calibration)?;
     Ok((line, c))
@@ -1190,7 +1213,7 @@ struct LineResult {
 pub fn reference_modes(
     bridge: &Bridge,
     spec: &StructureSpec,
-) -> Result<(ModalModel, FeReport), String> {
+) -> Result<(ModalModel, FeReport), ModalError> {
     spec.validate(bridge)?;
     let ng = bridge.spec.girders.len();
     let mut results: Vec<LineResult> = Vec::new();

@@ -7,11 +7,14 @@
 
 pub mod beam;
 pub mod eigen;
+mod error;
 pub mod fe;
 pub mod mdyn;
 pub mod native;
 
 use serde::{Deserialize, Serialize};
+
+pub use error::{EigenError, ModalError, ModelError};
 
 /// What a mode mostly does, judged by its kinetic-energy shares (for reports; the solver uses all
 /// components of every mode).
@@ -193,28 +196,34 @@ impl ModalModel {
     }
 
     /// Checks internal consistency (sizes, increasing node x, finite values).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ModelError> {
         if self.girders.is_empty() {
-            return Err("a modal model needs at least one girder".into());
+            return Err(ModelError::NoGirder);
         }
         if self.shapes.len() != self.girders.len() {
-            return Err("one shape table per girder is needed".into());
+            return Err(ModelError::ShapeTables {
+                girders: self.girders.len(),
+                tables: self.shapes.len(),
+            });
         }
         for (g, gi) in self.girders.iter().enumerate() {
             if gi.x.len() < 2 || gi.x.windows(2).any(|w| w[1] <= w[0]) {
-                return Err(format!(
-                    "girder {}: needs two or more nodes with x strictly increasing",
-                    gi.name
-                ));
+                return Err(ModelError::NodeOrder {
+                    girder: gi.name.clone(),
+                });
             }
-            if self.shapes[g].len() != self.modes.len() * gi.x.len() * 3 {
-                return Err(format!(
-                    "girder {}: shape table has the wrong size",
-                    gi.name
-                ));
+            let expected = self.modes.len() * gi.x.len() * 3;
+            if self.shapes[g].len() != expected {
+                return Err(ModelError::ShapeSize {
+                    girder: gi.name.clone(),
+                    found: self.shapes[g].len(),
+                    expected,
+                });
             }
             if self.shapes[g].iter().any(|v| !v.is_finite()) {
-                return Err(format!("girder {}: non-finite shape value", gi.name));
+                return Err(ModelError::NonFiniteShape {
+                    girder: gi.name.clone(),
+                });
             }
         }
         for (n, m) in self.modes.iter().enumerate() {
@@ -222,12 +231,11 @@ impl ModalModel {
                 && m.frequency_hz.is_finite()
                 && (0.0..1.0).contains(&m.damping))
             {
-                return Err(format!(
-                    "mode {}: frequency {} Hz, damping {}",
-                    n + 1,
-                    m.frequency_hz,
-                    m.damping
-                ));
+                return Err(ModelError::Mode {
+                    mode: n + 1,
+                    frequency_hz: m.frequency_hz,
+                    damping: m.damping,
+                });
             }
         }
         Ok(())
