@@ -879,7 +879,7 @@ pub fn replay(
     let t0 = Instant::now();
     let r = exec
         .run_with_history(&wj, &[], Some(&mut h))
-        .map_err(|e| anyhow::anyhow!("job {job}: {}", e.message))?;
+        .map_err(|e| anyhow::anyhow!("job {job}: {e}"))?;
     let wall = t0.elapsed().as_secs_f64();
     if let Some(out) = out {
         crate::simulate::write_history(out, &h)?;

@@ -22,6 +22,7 @@ use wvbi_proto::v1 as pb;
 use wvbi_proto::CoordinatorClient;
 
 use crate::exec::{Executor, JobError, WorkJob};
+use crate::WorkerError;
 
 /// How the worker computes results.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,28 +61,42 @@ pub enum Exit {
     Stopped,
 }
 
-/// A worker error that ends it.
-#[derive(Debug)]
+/// A worker error that ends it: retrying cannot fix it.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Fatal {
-    /// The coordinator refused the token.
+    /// The coordinator refused the token (the coordinator's message).
+    #[error("the coordinator refused the token: {0}")]
     Unauthenticated(String),
-    /// The coordinator stayed unreachable for the configured time.
+    /// The coordinator stayed unreachable for the configured time (address, duration and cause).
+    #[error("the coordinator is unreachable: {0}")]
     Unreachable(String),
-    /// Anything else that cannot be retried (bad URL or CA, the campaign cannot be built, ...).
-    Other(String),
+    /// The coordinator refused a request as invalid or out of place (its message).
+    #[error("the coordinator refused: {0}")]
+    Refused(String),
+    /// The coordinator address is not a valid URL.
+    #[error("--coordinator {url}: {message}")]
+    Endpoint { url: String, message: String },
+    #[error("invalid TLS settings: {0}")]
+    Tls(String),
+    #[error("--ca given but --coordinator {url} is not https://")]
+    CaWithoutHttps { url: String },
+    #[error("the token must be printable ASCII")]
+    TokenNotAscii,
+    #[error("campaign asset is not UTF-8")]
+    AssetNotUtf8,
+    /// The campaign asset is not a campaign bundle.
+    #[error(transparent)]
+    Bundle(wvbi_core::ConfigError),
+    #[error("the campaign asset does not match its hash")]
+    AssetHash,
+    /// The campaign or its modal model cannot be built.
+    #[error(transparent)]
+    Campaign(#[from] WorkerError),
+    /// The thread building the campaign did not finish (it panicked or was cancelled).
+    #[error("building the campaign stopped: {0}")]
+    Build(String),
 }
-
-impl std::fmt::Display for Fatal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Fatal::Unauthenticated(m) => write!(f, "the coordinator refused the token: {m}"),
-            Fatal::Unreachable(m) => write!(f, "the coordinator is unreachable: {m}"),
-            Fatal::Other(m) => write!(f, "{m}"),
-        }
-    }
-}
-
-impl std::error::Error for Fatal {}
 
 /// What a worker did, for logs and tests.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -96,7 +111,10 @@ pub struct Stats {
 /// connection is re-established by later calls).
 pub fn channel(cfg: &Config) -> Result<Channel, Fatal> {
     let mut ep = Endpoint::from_shared(cfg.coordinator.clone())
-        .map_err(|e| Fatal::Other(format!("--coordinator {}: {e}", cfg.coordinator)))?
+        .map_err(|e| Fatal::Endpoint {
+            url: cfg.coordinator.clone(),
+            message: e.to_string(),
+        })?
         .connect_timeout(Duration::from_secs(5))
         .tcp_nodelay(true)
         .http2_keep_alive_interval(Duration::from_secs(30));
@@ -105,14 +123,11 @@ pub fn channel(cfg: &Config) -> Result<Channel, Fatal> {
         if let Some(ca) = &cfg.ca_pem {
             tls = tls.ca_certificate(Certificate::from_pem(ca));
         }
-        ep = ep
-            .tls_config(tls)
-            .map_err(|e| Fatal::Other(format!("TLS settings: {e}")))?;
+        ep = ep.tls_config(tls).map_err(|e| Fatal::Tls(e.to_string()))?;
     } else if cfg.ca_pem.is_some() {
-        return Err(Fatal::Other(format!(
-            "--ca given but --coordinator {} is not https://",
-            cfg.coordinator
-        )));
+        return Err(Fatal::CaWithoutHttps {
+            url: cfg.coordinator.clone(),
+        });
     }
     Ok(ep.connect_lazy())
 }
@@ -164,9 +179,9 @@ fn classify(s: Status) -> CallError {
             CallError::Fatal(Fatal::Unauthenticated(s.message().to_string()))
         }
         Code::NotFound => CallError::Unknown,
-        Code::FailedPrecondition | Code::InvalidArgument => CallError::Fatal(Fatal::Other(
-            format!("the coordinator refused: {}", s.message()),
-        )),
+        Code::FailedPrecondition | Code::InvalidArgument => {
+            CallError::Fatal(Fatal::Refused(s.message().to_string()))
+        }
         _ => CallError::Retry(s),
     }
 }
@@ -214,10 +229,7 @@ fn start_pool(
                             .map(|s| s.to_string())
                             .or_else(|| p.downcast_ref::<String>().cloned())
                             .unwrap_or_else(|| "panic".into());
-                        Err(JobError {
-                            message: format!("the solver panicked: {msg}"),
-                            retryable: false,
-                        })
+                        Err(JobError::Panic { message: msg })
                     });
                     let ms = t0.elapsed().as_millis() as u64;
                     if done.send((job, r, ms)).is_err() {
@@ -231,11 +243,10 @@ fn start_pool(
 
 /// Converts a leased job for the executor.
 pub fn to_work_job(j: &pb::Job) -> Result<WorkJob, JobError> {
-    let bad = |m: &str| JobError {
-        message: format!("job {}: {m}", j.job_id),
-        retryable: false,
-    };
-    let sc = j.scenario.as_ref().ok_or_else(|| bad("no scenario"))?;
+    let sc = j
+        .scenario
+        .as_ref()
+        .ok_or(JobError::NoScenario { job_id: j.job_id })?;
     Ok(WorkJob {
         scenario: wvbi_core::job::Scenario {
             beta_deg: sc.beta_deg,
@@ -332,7 +343,7 @@ pub fn cpu_features() -> Vec<String> {
 pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, Stats), Fatal> {
     let auth: MetadataValue<_> = format!("{}{}", wvbi_proto::BEARER_PREFIX, cfg.token)
         .parse()
-        .map_err(|_| Fatal::Other("the token must be printable ASCII".into()))?;
+        .map_err(|_| Fatal::TokenNotAscii)?;
     let client = Client {
         inner: CoordinatorClient::new(channel(&cfg)?),
         auth,
@@ -438,20 +449,15 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                     }
                 },
             };
-            let text = String::from_utf8(asset.data)
-                .map_err(|_| Fatal::Other("campaign asset is not UTF-8".into()))?;
-            let sources = wvbi_core::CampaignSources::from_bundle(&text)
-                .map_err(|e| Fatal::Other(e.to_string()))?;
+            let text = String::from_utf8(asset.data).map_err(|_| Fatal::AssetNotUtf8)?;
+            let sources = wvbi_core::CampaignSources::from_bundle(&text).map_err(Fatal::Bundle)?;
             if sources.content_hash() != reg.campaign_hash {
-                return Err(Fatal::Other(
-                    "the campaign asset does not match its hash".into(),
-                ));
+                return Err(Fatal::AssetHash);
             }
             let cache = (cfg.cache_mb as usize) << 20;
             let e = tokio::task::spawn_blocking(move || Executor::new(&sources, cache))
                 .await
-                .map_err(|e| Fatal::Other(e.to_string()))?
-                .map_err(Fatal::Other)?;
+                .map_err(|e| Fatal::Build(e.to_string()))??;
             let e = Arc::new(e);
             // A new campaign: a new pool.
             {
@@ -679,8 +685,56 @@ fn absorb(
         Err(e) => failures.push(pb::JobFailure {
             job_id: job.job_id,
             attempt: job.attempt,
-            error: e.message,
-            retryable: e.retryable,
+            error: e.to_string(),
+            retryable: e.retryable(),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_job_without_scenario_is_refused_by_id() {
+        let j = pb::Job {
+            job_id: 42,
+            ..Default::default()
+        };
+        let e = to_work_job(&j).expect_err("no scenario");
+        assert_eq!(e.to_string(), "job 42: no scenario");
+        assert!(!e.retryable());
+    }
+
+    #[test]
+    fn fatal_errors_keep_their_texts() {
+        assert_eq!(
+            Fatal::Refused("campaign hash differs".into()).to_string(),
+            "the coordinator refused: campaign hash differs"
+        );
+        assert_eq!(
+            Fatal::CaWithoutHttps {
+                url: "http://h:1".into()
+            }
+            .to_string(),
+            "--ca given but --coordinator http://h:1 is not https://"
+        );
+        let cfg = Config {
+            coordinator: "not a url".into(),
+            token: "t".into(),
+            ca_pem: None,
+            threads: 1,
+            cache_mb: 1,
+            name: "n".into(),
+            mode: Mode::BenchNoOp,
+            lease_batch: 0,
+            give_up_after: None,
+        };
+        let e = channel(&cfg).expect_err("bad url");
+        assert!(matches!(e, Fatal::Endpoint { .. }), "{e:?}");
+        assert!(
+            e.to_string().starts_with("--coordinator not a url: "),
+            "{e}"
+        );
     }
 }

@@ -13,6 +13,7 @@
 //! which job built the record it uses.
 
 use std::collections::HashMap;
+use std::convert::Infallible;
 use std::hash::Hash;
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -23,8 +24,10 @@ use wvbi_core::road::RoadProfile;
 use wvbi_core::seeds::{milli, road_record_seed, wind_record_seed};
 use wvbi_core::solver::JobResult;
 use wvbi_core::wind::{WindGroup, WindModel};
+use wvbi_core::InputError;
 
 use crate::cache::{ByteSize, LruCache};
+use crate::WorkerError;
 
 impl ByteSize for RecordInputs {
     fn byte_size(&self) -> usize {
@@ -59,12 +62,44 @@ pub struct WorkJob {
     pub road_seed: u64,
 }
 
-/// Why a job did not run.
-#[derive(Debug, Clone, PartialEq)]
-pub struct JobError {
-    pub message: String,
-    /// Whether another attempt could succeed.
-    pub retryable: bool,
+/// Why a job did not run. Its text is what the worker reports to the coordinator.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum JobError {
+    /// The leased job carries no scenario.
+    #[error("job {job_id}: no scenario")]
+    NoScenario { job_id: u64 },
+    /// The job does not fit the campaign (unknown vehicle or lane, gust out of the wind model's range).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// The seeds the coordinator derived differ from the worker's own derivation.
+    #[error(
+        "seed mismatch (wind {wind} vs {job_wind}, road {road} vs {job_road}): the worker's campaign differs from the coordinator's"
+    )]
+    SeedMismatch {
+        wind: u64,
+        job_wind: u64,
+        road: u64,
+        job_road: u64,
+    },
+    #[error("speed {speed_m_s} m/s: allowed 0 to 150 m/s")]
+    Speed { speed_m_s: f64 },
+    #[error("the solver panicked: {message}")]
+    Panic { message: String },
+}
+
+impl JobError {
+    /// Whether another attempt could succeed. A job is a pure function of the campaign and its keys,
+    /// so every failure known today repeats on any worker and is not retryable.
+    pub fn retryable(&self) -> bool {
+        match self {
+            JobError::NoScenario { .. }
+            | JobError::Input(_)
+            | JobError::SeedMismatch { .. }
+            | JobError::Speed { .. }
+            | JobError::Panic { .. } => false,
+        }
+    }
 }
 
 /// The wind-record samples every job of a campaign uses: enough for the slowest speed of the ladder.
@@ -81,16 +116,16 @@ pub fn record_samples(c: &Campaign) -> usize {
 /// A key of the record-input cache: (β millidegrees, U_3s mm/s, record).
 pub type InputKey = (i64, i64, u64);
 
-/// A value being built, shared by every thread waiting for it.
-type Building<V> = Arc<OnceLock<Result<Arc<V>, String>>>;
+/// A value being built (or its build error), shared by every thread waiting for it.
+type Building<V, E> = Arc<OnceLock<Result<Arc<V>, E>>>;
 
 /// Builds every value once even when many threads want it at the same time.
-struct OnceCache<K, V> {
+struct OnceCache<K, V, E> {
     lru: Mutex<LruCache<K, V>>,
-    building: Mutex<HashMap<K, Building<V>>>,
+    building: Mutex<HashMap<K, Building<V, E>>>,
 }
 
-impl<K: Hash + Eq + Clone, V: ByteSize> OnceCache<K, V> {
+impl<K: Hash + Eq + Clone, V: ByteSize, E: Clone> OnceCache<K, V, E> {
     fn new(bytes: usize) -> Self {
         OnceCache {
             lru: Mutex::new(LruCache::new(bytes)),
@@ -98,7 +133,7 @@ impl<K: Hash + Eq + Clone, V: ByteSize> OnceCache<K, V> {
         }
     }
 
-    fn get(&self, key: &K, build: impl FnOnce() -> Result<V, String>) -> Result<Arc<V>, String> {
+    fn get(&self, key: &K, build: impl FnOnce() -> Result<V, E>) -> Result<Arc<V>, E> {
         if let Some(v) = lock(&self.lru).get(key) {
             return Ok(v);
         }
@@ -133,16 +168,16 @@ pub struct Executor {
     pub campaign: Campaign,
     pub modal: ModalModel,
     pub samples: usize,
-    models: OnceCache<(i64, i64), WindModel>,
-    inputs: OnceCache<InputKey, RecordInputs>,
-    roads: OnceCache<(i64, u64), RoadProfile>,
+    models: OnceCache<(i64, i64), WindModel, InputError>,
+    inputs: OnceCache<InputKey, RecordInputs, InputError>,
+    roads: OnceCache<(i64, u64), RoadProfile, Infallible>,
 }
 
 impl Executor {
     /// Builds the campaign and its modal model; `cache_bytes` bounds the record caches.
-    pub fn new(sources: &CampaignSources, cache_bytes: usize) -> Result<Self, String> {
-        let campaign = sources.build().map_err(|e| e.to_string())?;
-        let modal = job::campaign_modal_model(&campaign).map_err(|e| e.to_string())?;
+    pub fn new(sources: &CampaignSources, cache_bytes: usize) -> Result<Self, WorkerError> {
+        let campaign = sources.build()?;
+        let modal = job::campaign_modal_model(&campaign)?;
         let samples = record_samples(&campaign);
         Ok(Executor {
             samples,
@@ -174,13 +209,17 @@ impl Executor {
         v
     }
 
-    fn record_inputs(&self, sc: &job::Scenario, record: u64) -> Result<Arc<RecordInputs>, String> {
+    fn record_inputs(
+        &self,
+        sc: &job::Scenario,
+        record: u64,
+    ) -> Result<Arc<RecordInputs>, InputError> {
         let c = &self.campaign;
         let g = WindGroup::of(sc.beta_deg, &c.spec.wind);
         let key = (milli(sc.beta_deg), milli(sc.u3s), record);
         self.inputs.get(&key, || {
             let model = self.models.get(&(milli(g.angle_deg), milli(sc.u3s)), || {
-                job::wind_model(c, sc.beta_deg, sc.u3s).map_err(|e| e.to_string())
+                job::wind_model(c, sc.beta_deg, sc.u3s)
             })?;
             Ok(job::record_inputs(
                 c,
@@ -194,11 +233,12 @@ impl Executor {
         })
     }
 
-    fn road(&self, track: f64, record: u64) -> Result<Arc<RoadProfile>, String> {
+    fn road(&self, track: f64, record: u64) -> Arc<RoadProfile> {
         let c = &self.campaign;
-        self.roads.get(&(milli(track), record), || {
+        let Ok(road) = self.roads.get(&(milli(track), record), || {
             Ok(job::road_record(c, c.spec.numerics.kernels, track, record))
-        })
+        });
+        road
     }
 
     /// Runs one job.
@@ -214,38 +254,90 @@ impl Executor {
         probes: &[f64],
         history: Option<&mut wvbi_core::solver::History>,
     ) -> Result<JobResult, JobError> {
-        let bad = |message: String| JobError {
-            message,
-            retryable: false,
-        };
         let c = &self.campaign;
         let sc = &j.scenario;
-        let veh = c.vehicle(&sc.vehicle).map_err(|e| bad(e.to_string()))?;
-        c.bridge.lane(sc.lane).map_err(|e| bad(e.to_string()))?;
+        let veh = c.vehicle(&sc.vehicle)?;
+        c.bridge.lane(sc.lane)?;
         let g = WindGroup::of(sc.beta_deg, &c.spec.wind);
         let ws = wind_record_seed(c.spec.seed, g.angle_deg, sc.u3s, j.record);
         let rs = road_record_seed(c.spec.seed, j.record, veh.model.track_distance);
         if ws != j.wind_seed || rs != j.road_seed {
-            return Err(bad(format!(
-                "seed mismatch (wind {ws} vs {}, road {rs} vs {}): the worker's campaign differs from the \
-                 coordinator's",
-                j.wind_seed, j.road_seed
-            )));
+            return Err(JobError::SeedMismatch {
+                wind: ws,
+                job_wind: j.wind_seed,
+                road: rs,
+                job_road: j.road_seed,
+            });
         }
         if !(j.speed_m_s > 0.0 && j.speed_m_s < 150.0) {
-            return Err(bad(format!(
-                "speed {} m/s: allowed 0 to 150 m/s",
-                j.speed_m_s
-            )));
+            return Err(JobError::Speed {
+                speed_m_s: j.speed_m_s,
+            });
         }
-        let inputs = self.record_inputs(sc, j.record).map_err(bad)?;
-        let road = self.road(veh.model.track_distance, j.record).map_err(bad)?;
+        let inputs = self.record_inputs(sc, j.record)?;
+        let road = self.road(veh.model.track_distance, j.record);
         let job = job::Job {
             scenario: sc.clone(),
             record: j.record,
             speed: j.speed_m_s,
         };
-        job::simulate(c, &self.modal, &job, &inputs, &road, probes, history)
-            .map_err(|e| bad(e.to_string()))
+        Ok(job::simulate(
+            c,
+            &self.modal,
+            &job,
+            &inputs,
+            &road,
+            probes,
+            history,
+        )?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The texts the coordinator receives are those the worker reported before the errors were typed.
+    #[test]
+    fn job_errors_keep_their_reported_text_and_are_not_retryable() {
+        let cases = [
+            (
+                JobError::NoScenario { job_id: 7 },
+                "job 7: no scenario".to_string(),
+            ),
+            (
+                JobError::Speed { speed_m_s: 200.0 },
+                "speed 200 m/s: allowed 0 to 150 m/s".into(),
+            ),
+            (
+                JobError::SeedMismatch {
+                    wind: 1,
+                    job_wind: 2,
+                    road: 3,
+                    job_road: 4,
+                },
+                "seed mismatch (wind 1 vs 2, road 3 vs 4): the worker's campaign differs from the \
+                 coordinator's"
+                    .into(),
+            ),
+            (
+                JobError::Panic {
+                    message: "index out of bounds".into(),
+                },
+                "the solver panicked: index out of bounds".into(),
+            ),
+        ];
+        for (e, text) in cases {
+            assert_eq!(e.to_string(), text);
+            assert!(!e.retryable(), "{e}");
+        }
+        let input = InputError::OutOfRange {
+            what: "lane",
+            value: "9".into(),
+            allowed: "1, 4".into(),
+        };
+        let e = JobError::from(input.clone());
+        assert_eq!(e.to_string(), input.to_string());
+        assert!(!e.retryable());
     }
 }

@@ -141,8 +141,8 @@ fn main() -> ExitCode {
                 );
                 ExitCode::SUCCESS
             }
-            Err(Fatal::Unauthenticated(m)) => {
-                eprintln!("error: the coordinator refused the token: {m}");
+            Err(e @ Fatal::Unauthenticated(_)) => {
+                eprintln!("error: {e}");
                 ExitCode::from(3)
             }
             Err(e @ Fatal::Unreachable(_)) => {
