@@ -117,3 +117,56 @@ fn paper_files_parse_with_the_paper_layout() {
     assert_eq!(c.spec.wind, wvbi_core::config::WindSettings::default());
     assert_eq!(c.spec.road, wvbi_core::config::RoadSettings::default());
 }
+
+fn with_table(extra: &str, table: &str, text: &str) -> Result<Campaign, ConfigError> {
+    wvbi_core::CampaignSources {
+        campaign_name: "c.toml".into(),
+        campaign_text: format!("{HEAD}{extra}"),
+        bridge_name: "small.toml".into(),
+        bridge_text: SMALL_BRIDGE.into(),
+        tables: vec![(table.into(), text.into())],
+    }
+    .build()
+}
+
+#[test]
+fn table_errors_name_the_table_once_and_the_line() {
+    let e = err_text(with_table(
+        "[solver]\ndeck_coefficients = \"deck.csv\"\n",
+        "deck.csv",
+        "alpha_deg,C_D,C_L,C_M\n0,1,2,3\n1,2,3\n",
+    ));
+    assert_eq!(e, "deck.csv:3: expected 4 numbers, found `1,2,3`");
+    let e = err_text(with_table(
+        "[road]\ncoherence = \"table\"\ncoherence_table = \"coh.csv\"\n",
+        "coh.csv",
+        "n,gamma\n0.0,1.0\n0.5,0.4\n0.2,0.1\n",
+    ));
+    assert_eq!(e, "coh.csv:4: n must increase");
+}
+
+#[test]
+fn modal_model_errors_name_the_file() {
+    let c = with_table(
+        "[solver]\nmodal_model = \"m.json\"\n",
+        "m.json",
+        "{\"format\": \"wvbi-modal-v1\", \"name\": \"x\", \"girders\": [], \"modes\": [], \"extra\": 1}",
+    )
+    .expect("the campaign itself is valid");
+    let e = wvbi_core::job::campaign_modal_model(&c)
+        .expect_err("unknown field")
+        .to_string();
+    assert!(
+        e.starts_with("m.json:1: column ") && e.contains("extra"),
+        "{e}"
+    );
+    let bridge = format!("{SMALL_BRIDGE}[structure.haunch]\npiers = [\"P9\"]\n");
+    let c = Campaign::from_texts("c.toml", HEAD, "small.toml", &bridge).expect("valid campaign");
+    let e = wvbi_core::job::campaign_modal_model(&c)
+        .expect_err("unknown pier")
+        .to_string();
+    assert_eq!(
+        e,
+        "small.toml: structure.haunch.piers: unknown pier `P9`; allowed: P1 to P4"
+    );
+}

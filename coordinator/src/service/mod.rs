@@ -178,7 +178,8 @@ pub fn validate(src: &CampaignSources) -> Result<Campaign, ServiceError> {
         .build()
         .map_err(|e| ServiceError::Campaign(e.to_string()))?;
     store::expand(&campaign)?;
-    wvbi_core::job::campaign_modal_model(&campaign).map_err(ServiceError::Campaign)?;
+    wvbi_core::job::campaign_modal_model(&campaign)
+        .map_err(|e| ServiceError::Campaign(e.to_string()))?;
     Ok(campaign)
 }
 
