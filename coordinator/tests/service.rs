@@ -2,6 +2,9 @@
 //! lease, report, heartbeat and release rules, parked failures with `wvbi failed` / `wvbi retry
 //! --failed`, health, assets, and what survives a restart.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::time::Duration;
 
 use sqlx::Row;

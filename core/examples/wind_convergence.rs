@@ -8,6 +8,9 @@
 //! the band's share of the nominal variance at mid main span, the measured U_3s, and the RMS difference
 //! from the finest setting over the first 180 s (the slowest crossing) relative to σ.
 
+// A study script, not library code: a failure ends it with the message.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use wvbi_core::wind::{reference_speed, Frame, WindField, WindModel};
 
 fn main() {

@@ -2,6 +2,9 @@
 //! in each plane; the reference FE model has its own tests): wind and road from seeds, deck loads,
 //! vehicle aerodynamics, accident ratios.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use wvbi_core::job::{self, Job, Scenario};
 use wvbi_core::modal::{native, Girder, ModalModel, Mode};
 use wvbi_core::solver::History;

@@ -1,4 +1,7 @@
 //! Shared fixtures: a small bridge (so that statistical tests run in seconds) and the paper's files.
+
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)]
 
 use wvbi_core::Campaign;

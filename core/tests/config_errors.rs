@@ -1,6 +1,9 @@
 //! Invalid campaign and bridge files are refused with errors that name the file, the key and what is
 //! allowed.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::SMALL_BRIDGE;

@@ -1,6 +1,9 @@
 //! The paper case on the reference bridge (β = 110°, Lane 4, U_3s = 28.16 m/s, vehicle 1, 50 mph,
 //! record 0): Δt and modal-truncation convergence of the accident ratios.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use wvbi_core::job::{self, Job, Scenario};
 use wvbi_core::modal::ModalModel;
 use wvbi_core::solver::JobResult;

@@ -1,5 +1,8 @@
 //! The campaign matrix of the paper and its expansion (`wvbi plan`), and invalid matrices.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use wvbi_core::plan::{plan, scenarios};
 use wvbi_core::CampaignSources;
 

@@ -2,6 +2,9 @@
 //! banded Lanczos solver against a dense generalized solve, mass-orthonormality, and the calibrated
 //! reference (Orwell-like) bridge. Run with `cargo test --release -p wvbi-core --test reference_bridge`.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::f64::consts::PI;
 
 use nalgebra::{DMatrix, SymmetricEigen};

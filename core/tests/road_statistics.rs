@@ -5,6 +5,9 @@
 //! the PSD estimate has relative standard deviation ≈ √(Σ 2a²b²)/Σ(a² + b²) (≤ 1/√(2M)); a co-coherence
 //! over M harmonics has standard deviation ≈ (1 − γ²)/√M. Tests allow 4.5 standard deviations.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::{paper_campaign, small_campaign};

@@ -1,6 +1,9 @@
 //! The coupled solver's failures are errors in release builds too (bad inputs, factorisations that
 //! fail), and its plan–step–observe API sees every state once.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use wvbi_core::modal::{beam, ModalModel};
 use wvbi_core::solver::{
     simulate, Aeroelastic, CoupledSystem, Crossing, Factorisation, History, NoForcing, Observer,

@@ -1,5 +1,8 @@
 //! The solver against closed-form and independent reference solutions (PHYSICS.md §9, §4).
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::f64::consts::PI;
 
 use wvbi_core::modal::{beam, mdyn, native};

@@ -8,6 +8,9 @@
 //! bins, the relative standard deviation is taken as √(2/(K M)) (adjacent Hann bins are correlated, hence
 //! the factor 2), and that of a co-coherence γ̂ as (1 − γ²)/√(K M / 2).
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::{fingerprint, small_campaign};

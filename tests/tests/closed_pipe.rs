@@ -1,5 +1,8 @@
 //! A command whose stdout is closed early (`wvbi plan FILE | head -c1`) ends quietly: status 0, no panic.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::io::Read;

@@ -2,6 +2,9 @@
 //! extend, refuse), `wvbi serve` with two `wvbi-worker` processes where a worker and the coordinator are
 //! `kill -9`'d, a wrong token, a malformed campaign, and the query commands.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::collections::BTreeMap;

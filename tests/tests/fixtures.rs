@@ -13,6 +13,9 @@
 //! matches rows by their key; `cargo test --release -p wvbi-tests --test fixtures -- --ignored` runs the
 //! whole campaign.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::collections::BTreeMap;

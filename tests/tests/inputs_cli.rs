@@ -1,5 +1,8 @@
 //! End-to-end: the `wvbi inputs` commands on the shipped paper campaign, run as a real process.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::Path;

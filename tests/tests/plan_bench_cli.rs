@@ -1,6 +1,9 @@
 //! End-to-end: `wvbi plan` and the benchmark commands' JSON (keys and counts; timings are printed by
 //! the benchmarks, never asserted).
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::run;

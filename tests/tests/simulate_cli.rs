@@ -1,5 +1,8 @@
 //! End-to-end: `wvbi bridge build|info` and both forms of `wvbi simulate`, run as real processes.
 
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::run;

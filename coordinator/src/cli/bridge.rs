@@ -2,63 +2,14 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Context, Result};
-use wvbi_core::modal::{beam::BeamFile, mdyn, native, ModalModel};
+use anyhow::Result;
+use wvbi_core::modal::{native, ModalModel};
 
 use super::npy::write_atomic;
 
-/// Reads a modal model from a modal folder (MDyn/ABAQUS text files), a native `.json` file, or a bridge
-/// TOML (a `[simply_supported]` beam).
+/// Reads a modal model from any supported source (see [`wvbi_core::modal::load`]).
 pub fn load_modal(path: &Path) -> Result<ModalModel> {
-    if path.is_dir() {
-        let read = |name: &str| -> Result<String> {
-            let p = path.join(name);
-            std::fs::read_to_string(&p).with_context(|| format!("{}: cannot read", p.display()))
-        };
-        let (nodes, modal, freqs, beams, vb) = (
-            read("NodeInformation.txt")?,
-            read("ModalInformation.txt")?,
-            read("FrequencyInformation.txt")?,
-            read("BeamInformation.txt")?,
-            read("VehicleBeams.txt")?,
-        );
-        let texts = mdyn::MdynTexts {
-            nodes: &nodes,
-            modal: &modal,
-            frequencies: &freqs,
-            beams: &beams,
-            vehicle_beams: &vb,
-        };
-        let name = path
-            .file_name()
-            .map_or("modal folder".into(), |n| n.to_string_lossy().to_string());
-        return mdyn::parse(&texts, &name).map_err(|e| anyhow::anyhow!("{}/{e}", path.display()));
-    }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    let file = path.display().to_string();
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("json") => native::from_json(&file, &text).map_err(anyhow::Error::msg),
-        Some("toml") => {
-            let value: toml::Value =
-                toml::from_str(&text).map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
-            if value.get("simply_supported").is_some() {
-                Ok(BeamFile::parse(&file, &text)?)
-            } else {
-                // A bridge geometry file: the project's FE model of its deck ([structure], or the
-                // reference bridge's defaults).
-                let bridge = wvbi_core::Bridge::parse(&file, &text)?;
-                let spec = bridge.spec.structure.clone().unwrap_or_default();
-                let (m, report) = wvbi_core::modal::fe::reference_modes(&bridge, &spec)
-                    .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
-                for g in &report.girders {
-                    tracing::info!(?g, "FE girder");
-                }
-                Ok(m)
-            }
-        }
-        _ => bail!("{file}: not a modal folder, a native .json modal file or a bridge .toml"),
-    }
+    Ok(wvbi_core::modal::load(path)?)
 }
 
 /// `wvbi bridge build FILE --out MODES.json`.

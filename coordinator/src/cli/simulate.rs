@@ -4,6 +4,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use wvbi_core::road::RoadTable;
 use wvbi_core::solver::{simulate, Crossing, History, NoForcing, Road, SolverSettings};
 use wvbi_core::vehicle::VehicleFile;
 
@@ -25,42 +26,11 @@ pub struct ValidationArgs {
     pub summary: Option<PathBuf>,
 }
 
-/// A road file: two or three columns x, z [, z of the second track] in metres, optional header.
-fn read_road(path: &Path) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+/// Reads a road file (see [`RoadTable`]).
+fn read_road(path: &Path) -> Result<RoadTable> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
-    let (mut x, mut w, mut l) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let cols: Vec<&str> = line
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|s| !s.is_empty())
-            .collect();
-        let nums: Result<Vec<f64>, _> = cols.iter().map(|c| c.parse::<f64>()).collect();
-        match nums {
-            Ok(v) if v.len() == 2 || v.len() == 3 => {
-                if x.last().is_some_and(|&p: &f64| v[0] <= p) {
-                    bail!("{}:{}: x must increase", path.display(), i + 1);
-                }
-                x.push(v[0]);
-                w.push(v[1]);
-                l.push(*v.get(2).unwrap_or(&v[1]));
-            }
-            Err(_) if x.is_empty() => {} // header
-            _ => bail!(
-                "{}:{}: expected 2 or 3 numbers (x, z [, z of the second track]), found `{line}`",
-                path.display(),
-                i + 1
-            ),
-        }
-    }
-    if x.len() < 2 {
-        bail!("{}: a road file needs at least two rows", path.display());
-    }
-    Ok((x, w, l))
+    Ok(RoadTable::parse(&path.display().to_string(), &text)?)
 }
 
 /// Writes a history as CSV, atomically.
@@ -93,10 +63,10 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
     let vehicle = VehicleFile::parse(&a.vehicle.display().to_string(), &vtext)?.model();
     let road_table = a.road.as_ref().map(|p| read_road(p)).transpose()?;
     let road = match &road_table {
-        Some((x, w, l)) => Road::Table {
-            s: x,
-            windward: w,
-            leeward: l,
+        Some(t) => Road::Table {
+            s: &t.x,
+            windward: &t.windward,
+            leeward: &t.leeward,
         },
         None => Road::Flat,
     };

@@ -9,12 +9,14 @@ pub mod beam;
 pub mod eigen;
 mod error;
 pub mod fe;
+mod load;
 pub mod mdyn;
 pub mod native;
 
 use serde::{Deserialize, Serialize};
 
 pub use error::{EigenError, ModalError, ModelError};
+pub use load::{load, LoadError};
 
 /// What a mode mostly does, judged by its kinetic-energy shares (for reports; the solver uses all
 /// components of every mode).

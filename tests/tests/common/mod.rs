@@ -1,5 +1,7 @@
 //! Shared helpers of the end-to-end tests: the workspace root and the `wvbi` binary.
 #![allow(dead_code)]
+// Test helpers: a failure here is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
