@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# A whole campaign through a one-node Slurm on this machine: sets Slurm up as
-# shared/docs/SLURM-LOCAL.md describes (Debian's slurm-wlm and munge, daemons run by hand as root),
-# submits deploy/slurm/coordinator.sbatch and deploy/slurm/workers.sbatch, waits for both to end,
+# A whole campaign through a one-node Slurm on this machine: sets Slurm up as deploy/README.md
+# ("A one-node Slurm on this machine") describes (Debian's slurm-wlm and munge, daemons run by hand as
+# root), submits deploy/slurm/coordinator.sbatch and deploy/slurm/workers.sbatch, waits for both to end,
 # prints `wvbi status`, and stops the daemons it started by the PIDs in their pidfiles.
 #
 #   deploy/slurm/run-local.sh examples/quick.toml     # from the repository root, as root
