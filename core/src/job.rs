@@ -1,9 +1,9 @@
 //! One job of a campaign — (scenario, record, driving speed) → [`JobResult`] — as pure functions the
-//! worker calls (DESIGN.md §3; paper §2 steps 1–3). Inputs are built from seeds: the wind record of the
+//! worker calls (docs/architecture.md; paper §2 steps 1–3). Inputs are built from seeds: the wind record of the
 //! case's wind group, its modal deck loads (computed once per record, shared by every speed and vehicle)
 //! and the road record of the vehicle's track separation.
 //!
-//! Crossings (PHYSICS.md §0): the vehicle's centroid starts `approach_m` before the deck in its direction
+//! Crossings (docs/physics.md §0): the vehicle's centroid starts `approach_m` before the deck in its direction
 //! of travel and stops `runout_m` after it; westbound crossings are simulated mirrored onto eastbound
 //! ones (travel coordinate s = L − x), which keeps y (north, leeward) and z.
 

@@ -5,7 +5,7 @@
 //! wind fields (§3.2, Veers' method) and two-track ISO 8608 pavements (§3.3) — their seeds, and the
 //! statistics used to verify them. Equation and section numbers refer to
 //! Camara, Jagadeesh & Divall, "Wind-vehicle-bridge interaction and driving safety reliability under skew
-//! winds" (the paper); `PHYSICS.md` sections are those of the project's physics notes.
+//! winds" (the paper); `docs/physics.md` sections are those of the project's physics notes.
 
 pub mod config;
 pub mod error;

@@ -1,5 +1,5 @@
 //! Expanding a campaign's matrix into scenarios, ladder chains and jobs, and what that will cost
-//! (`wvbi plan`; DESIGN.md §3).
+//! (`wvbi plan`; docs/architecture.md).
 //!
 //! A scenario is (β, lane, gust, vehicle); a chain is (scenario, record) with its speed ladder; a job is
 //! one simulation (chain, speed). Wind records are shared by every lane, vehicle and speed of their wind

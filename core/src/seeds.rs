@@ -1,4 +1,4 @@
-//! Counter-based seeds (DESIGN.md §3, "Seeds").
+//! Counter-based seeds (docs/physics.md, seeds).
 //!
 //! Every stochastic record is a pure function of the campaign seed, what it is, and the *values* that
 //! identify it — never of list positions, so that adding a gust level or reordering the campaign file

@@ -176,7 +176,7 @@ fn halving_dt_changes_eta_by_less_than_one_percent() {
             "modal_model = \"synthetic.json\"",
         )
         .replace(
-            "[solver]                    # paper §3.5, PHYSICS.md §3–7\ndt_s = 0.01",
+            "[solver]                    # paper §3.5, docs/physics.md §3–7\ndt_s = 0.01",
             "[solver]\ndt_s = 0.005",
         );
     fine_src

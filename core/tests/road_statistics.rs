@@ -1,4 +1,4 @@
-//! Generated pavements against ISO 8608 and the two-track coherence (PHYSICS.md §2).
+//! Generated pavements against ISO 8608 and the two-track coherence (docs/physics.md §2).
 //!
 //! The checks use the whole synthesised period, whose DFT returns each harmonic's coefficient exactly.
 //! Harmonic k of a track has power (a² + b² + 2ab cos Δ)/2 with Δ uniform, so averaged over M harmonics

@@ -1,4 +1,4 @@
-//! The solver against closed-form and independent reference solutions (PHYSICS.md §9, §4).
+//! The solver against closed-form and independent reference solutions (docs/physics.md §9, §4).
 
 // Test helpers: a failure here is a test failure.
 #![allow(clippy::unwrap_used, clippy::expect_used)]

@@ -1,4 +1,4 @@
-//! Generated wind records against their targets (PHYSICS.md §1, §9).
+//! Generated wind records against their targets (docs/physics.md §1, §9).
 //!
 //! Tolerances come from the record itself. A Veers record has deterministic amplitudes and random phases;
 //! at point j the power of harmonic k is S_k |Σ_m L_jm e^{iθ_m}|², which for many contributing terms is

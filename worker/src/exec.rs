@@ -1,5 +1,5 @@
 //! Running jobs: a campaign built from its sources, its modal model computed once, and the expensive
-//! per-record inputs kept in bounded caches (DESIGN.md §3 "Caching"):
+//! per-record inputs kept in bounded caches (docs/architecture.md, "Caching"):
 //!
 //! - wind models (coherence factors) per (wind group angle, gust): shared by every record;
 //! - record inputs (the wind record in deck axes and its modal deck loads) per (case angle β, gust,

@@ -1,4 +1,4 @@
-//! The stateless wvbi worker (DESIGN.md §3). It rebuilds every stochastic input from its seed, so it
+//! The stateless wvbi worker (docs/architecture.md). It rebuilds every stochastic input from its seed, so it
 //! never needs to receive or keep anything that matters, and keeps what is expensive to rebuild in
 //! bounded caches ([`exec`]). [`client`] leases jobs from a coordinator, runs them on a thread pool and
 //! reports the results; the `wvbi-worker` binary and `wvbi run` (in process) both use it.

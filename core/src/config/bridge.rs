@@ -1,8 +1,8 @@
-//! Bridge geometry (PHYSICS.md §0 and §3): piers and spans, girders and lanes, the deck height profile and
+//! Bridge geometry (docs/physics.md §0 and §3): piers and spans, girders and lanes, the deck height profile and
 //! the layout of the points where wind is generated (paper §3.2, Fig. 3a: deck nodes denser in the main
 //! span, plus points on the approach platforms).
 //!
-//! Axes (PHYSICS.md §0): x along the deck, eastward from P1 (west abutment, x = 0) to the east abutment;
+//! Axes (docs/physics.md §0): x along the deck, eastward from P1 (west abutment, x = 0) to the east abutment;
 //! y horizontal, northward; z up. The structural properties of the same bridge are added to this file by
 //! the solver; nothing here is duplicated elsewhere.
 

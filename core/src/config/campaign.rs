@@ -1,5 +1,5 @@
 //! The campaign file (first part): name, seed, bridge file, and the site and input parameters of the
-//! stochastic wind (paper §3.2, PHYSICS.md §1) and pavement (paper §3.3, PHYSICS.md §2). Every key has the
+//! stochastic wind (paper §3.2, docs/physics.md §1) and pavement (paper §3.3, docs/physics.md §2). Every key has the
 //! paper's value as its default; `examples/paper.toml` writes them all out.
 
 use serde::{Deserialize, Serialize};
@@ -54,7 +54,7 @@ pub enum Kernels {
     Portable,
 }
 
-/// How the discrete spectrum's variance relates to the target σ (PHYSICS.md §1).
+/// How the discrete spectrum's variance relates to the target σ (docs/physics.md §1).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Variance {
@@ -66,7 +66,7 @@ pub enum Variance {
     Nominal,
 }
 
-/// Turbulent wind parameters (paper §3.2; PHYSICS.md §1). Component order is (u, v, w): along-flow,
+/// Turbulent wind parameters (paper §3.2; docs/physics.md §1). Component order is (u, v, w): along-flow,
 /// across-flow, vertical.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -159,7 +159,7 @@ impl RoadClass {
     }
 }
 
-/// Two-track coherence model (PHYSICS.md §2).
+/// Two-track coherence model (docs/physics.md §2).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum RoadCoherenceModel {
@@ -175,7 +175,7 @@ pub enum RoadCoherenceModel {
     Table,
 }
 
-/// Pavement parameters (paper §3.3; PHYSICS.md §2).
+/// Pavement parameters (paper §3.3; docs/physics.md §2).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RoadSettings {

@@ -1,4 +1,4 @@
-//! The campaign matrix and policies (DESIGN.md §1, §3; paper §3.5): which wind angles on which lanes,
+//! The campaign matrix and policies (docs/architecture.md; paper §3.5): which wind angles on which lanes,
 //! gust levels, vehicles, the driving-speed ladder and the number of records.
 //!
 //! ```toml

@@ -1,4 +1,4 @@
-//! The campaign file's `[solver]` section and `[[vehicles]]` entries (paper §3.4–3.5; PHYSICS.md §3–7).
+//! The campaign file's `[solver]` section and `[[vehicles]]` entries (paper §3.4–3.5; docs/physics.md §3–7).
 
 use serde::{Deserialize, Serialize};
 

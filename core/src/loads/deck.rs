@@ -1,4 +1,4 @@
-//! Wind loads on the deck (paper Eq. 4 and the linear quasi-steady model it cites; PHYSICS.md §3),
+//! Wind loads on the deck (paper Eq. 4 and the linear quasi-steady model it cites; docs/physics.md §3),
 //! lumped at the deck wind points and projected on the modes.
 //!
 //! Per unit length, with q = ½ρU², B the girder width (the coefficients' reference length **(choice)**),

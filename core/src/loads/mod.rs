@@ -1,5 +1,5 @@
-//! Wind loads: on the deck (paper Eq. 4 and the linear quasi-steady model, PHYSICS.md §3) and on the
-//! vehicle (Eq. 3, PHYSICS.md §5), from coefficient tables read from CSV.
+//! Wind loads: on the deck (paper Eq. 4 and the linear quasi-steady model, docs/physics.md §3) and on the
+//! vehicle (Eq. 3, docs/physics.md §5), from coefficient tables read from CSV.
 
 pub mod coefficients;
 pub mod deck;

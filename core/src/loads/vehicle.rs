@@ -1,4 +1,4 @@
-//! Wind loads on the vehicle (paper Eq. 3, Fig. 2; PHYSICS.md §5).
+//! Wind loads on the vehicle (paper Eq. 3, Fig. 2; docs/physics.md §5).
 //!
 //! The instantaneous wind at the vehicle is interpolated linearly between the two wind points (deck or
 //! platform) adjacent to its centroid, and linearly in time between samples. With u_∥ the wind along the

@@ -1,5 +1,5 @@
 //! The project's own finite-element beam model of the reference (Orwell-like) bridge deck and its modes
-//! (paper §3.1; PHYSICS.md §3), producing a [`ModalModel`] with unit-modal-mass shapes at the FE nodes.
+//! (paper §3.1; docs/physics.md §3), producing a [`ModalModel`] with unit-modal-mass shapes at the FE nodes.
 //!
 //! # Model
 //! - **Beam lines.** Each girder (`Bridge::spec.girders`) is an independent straight line of 3D

@@ -1,4 +1,4 @@
-//! Bridge modal models (paper §2 step 2, §3.1; PHYSICS.md §3): frequencies, damping and unit-modal-mass
+//! Bridge modal models (paper §2 step 2, §3.1; docs/physics.md §3): frequencies, damping and unit-modal-mass
 //! shapes at deck nodes, per girder (beam line), with the shapes interpolated at any contact point.
 //!
 //! Sources: [`beam`] (a simply supported beam with analytic sine modes, for validation), [`mdyn`] (the

@@ -1,4 +1,4 @@
-//! Two-track coherence γ(n, d) (PHYSICS.md §2). The tracks are built from a shared part with
+//! Two-track coherence γ(n, d) (docs/physics.md §2). The tracks are built from a shared part with
 //! cross-PSD γ G and independent parts with (1 − γ) G each, so the generated pair has coherence γ (the
 //! paper's Eq. 1 with r_W as a pure reference would give √γ instead).
 

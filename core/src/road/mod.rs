@@ -1,4 +1,4 @@
-//! Two-track pavement irregularities (paper §2 step 1, Eq. 1, §3.3; PHYSICS.md §2).
+//! Two-track pavement irregularities (paper §2 step 1, Eq. 1, §3.3; docs/physics.md §2).
 //!
 //! - [`iso8608`]: the displacement PSD G_d(n) of ISO 8608 classes A–H;
 //! - [`coherence`]: the two-track coherence γ(n, d);

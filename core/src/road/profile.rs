@@ -1,4 +1,4 @@
-//! FFT synthesis of two wheel tracks (paper Eq. 1 corrected as PHYSICS.md §2; §3.3).
+//! FFT synthesis of two wheel tracks (paper Eq. 1 corrected as docs/physics.md §2; §3.3).
 //!
 //! With harmonics n_k = kΔn (the FFT grid; those in [n_min, n_max] are kept), the windward and leeward
 //! tracks are

@@ -37,13 +37,15 @@ impl RoadTable {
                     l.push(*v.get(2).unwrap_or(&v[1]));
                 }
                 Err(_) if x.is_empty() => {} // header
-                _ => return Err(ConfigError::line(
-                    file,
-                    i + 1,
-                    format!(
+                _ => {
+                    return Err(ConfigError::line(
+                        file,
+                        i + 1,
+                        format!(
                         "expected 2 or 3 numbers (x, z [, z of the second track]), found `{line}`"
                     ),
-                )),
+                    ))
+                }
             }
         }
         if x.len() < 2 {

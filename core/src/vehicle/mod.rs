@@ -1,10 +1,10 @@
-//! Vehicles as data (paper §3.4, Table 1; PHYSICS.md §4): a TOML file describes a 13-DOF high-sided
+//! Vehicles as data (paper §3.4, Table 1; docs/physics.md §4): a TOML file describes a 13-DOF high-sided
 //! vehicle, a quarter car or a moving constant force; [`VehicleModel`] is the assembled linear model the
 //! solver integrates (mass, damping and stiffness of the suspension, and the tyre contact channels).
 //!
 //! Vehicle axes (the *travel frame*): x_v forward along the direction of travel, y_v towards the leeward
 //! side (north, since the mean wind always blows towards the north), z up. Westbound crossings are
-//! simulated mirrored onto eastbound ones (PHYSICS.md §0): the travel coordinate s runs from the start of
+//! simulated mirrored onto eastbound ones (docs/physics.md §0): the travel coordinate s runs from the start of
 //! the deck in the direction of travel, and the mirror keeps y (north) and z, so the vehicle equations
 //! are the same for both directions.
 

@@ -14,7 +14,7 @@ use super::VehicleModel;
 use crate::config::check_range;
 use crate::error::ConfigError;
 
-/// g, m/s² **(choice, PHYSICS.md)**.
+/// g, m/s² **(choice, docs/physics.md §4)**.
 pub const GRAVITY: f64 = 9.81;
 
 /// A vehicle file as written.

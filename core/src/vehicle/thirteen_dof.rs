@@ -1,4 +1,4 @@
-//! The 13-DOF high-sided vehicle (paper §3.4, Fig. 3b, Table 1; PHYSICS.md §4).
+//! The 13-DOF high-sided vehicle (paper §3.4, Fig. 3b, Table 1; docs/physics.md §4).
 //!
 //! DOFs (travel frame, from static equilibrium): body heave z, sway y, roll θ, pitch φ, yaw ψ (rotations
 //! right-handed about x_v, y_v, z), then the vertical displacements of wheels 1–4 and their lateral

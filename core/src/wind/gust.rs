@@ -1,4 +1,4 @@
-//! The 3-s gust (paper §3.2; PHYSICS.md §1): U_3s = min over deck points of the largest moving average
+//! The 3-s gust (paper §3.2; docs/physics.md §1): U_3s = min over deck points of the largest moving average
 //! (over `gust_averaging_s`, 3 s) of the along-flow speed U_j + û_j, taken over t ∈ [0, gust_window_s).
 //! The paper's U_3s/U_b ≈ 1.25 depends on that window; wvbi reports the measured ratio with the window
 //! used and never adjusts U_b per record.

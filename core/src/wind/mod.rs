@@ -1,4 +1,4 @@
-//! Turbulent skew wind fields (paper §2 step 1, §3.2; PHYSICS.md §1).
+//! Turbulent skew wind fields (paper §2 step 1, §3.2; docs/physics.md §1).
 //!
 //! - [`profile`]: mean speed, intensities and the Kaimal spectrum (Eq. 6);
 //! - [`skew`]: the generation plane and frozen-turbulence transport;

@@ -1,4 +1,4 @@
-//! Mean-wind profile, turbulence intensities and the Kaimal spectrum (paper §3.2, Eq. 6; PHYSICS.md §1).
+//! Mean-wind profile, turbulence intensities and the Kaimal spectrum (paper §3.2, Eq. 6; docs/physics.md §1).
 
 use crate::config::WindSettings;
 

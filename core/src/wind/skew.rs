@@ -1,4 +1,4 @@
-//! Skew geometry of the generation plane (paper §2 step 1, §3.2, Fig. 1a; PHYSICS.md §0–1).
+//! Skew geometry of the generation plane (paper §2 step 1, §3.2, Fig. 1a; docs/physics.md §0–1).
 //!
 //! The mean wind blows towards d = (cos β, sin β) in deck axes. The generation plane (GP) is vertical,
 //! perpendicular to d, through P1 (x = 0) for β ≤ 90° and through the east abutment (x = L) for

@@ -1,4 +1,4 @@
-//! Veers' method for a skewed turbulent wind field (paper §2 step 1, §3.2; PHYSICS.md §1).
+//! Veers' method for a skewed turbulent wind field (paper §2 step 1, §3.2; docs/physics.md §1).
 //!
 //! Per component (û, v̂, ŵ; mutually independent **(choice)**) and frequency f_k = kΔf, the cross-spectral
 //! matrix on the generation plane is S_jm = Coh_jm √(G_j G_m) with G the Kaimal PSD (Eq. 6) and the
