@@ -74,14 +74,7 @@ impl MemoryStore {
 
 impl Tables {
     fn key(&self, scenario_id: i64) -> ScenarioKey {
-        let s = &self.scenarios[(scenario_id - 1) as usize].row;
-        ScenarioKey {
-            scenario_id,
-            beta_deg: s.beta_deg,
-            lane: s.lane,
-            u3s_m_s: s.u3s,
-            vehicle: s.vehicle.clone(),
-        }
+        ScenarioKey::new(scenario_id, &self.scenarios[(scenario_id - 1) as usize].row)
     }
 
     /// The chain and speed of a job id, checked.

@@ -165,22 +165,8 @@ impl SqliteStore {
         Ok(rows
             .iter()
             .map(|r| {
-                let row = ScenarioRow {
-                    beta_deg: r.get(1),
-                    lane: r.get::<i64, _>(2) as u32,
-                    u3s: r.get(3),
-                    vehicle: r.get(4),
-                    wind_group_mdeg: r.get(5),
-                    mirrored: r.get(6),
-                    track_mm: r.get(7),
-                };
-                let key = ScenarioKey {
-                    scenario_id: r.get(0),
-                    beta_deg: row.beta_deg,
-                    lane: row.lane,
-                    u3s_m_s: row.u3s,
-                    vehicle: row.vehicle.clone(),
-                };
+                let row = scenario_row(r, 1);
+                let key = ScenarioKey::new(r.get(0), &row);
                 (key.scenario_id, (row, key))
             })
             .collect())
@@ -200,6 +186,20 @@ impl SqliteStore {
             .matches(row, 0)
         });
         Ok(all)
+    }
+}
+
+/// A scenario row from seven columns starting at `at`: β, lane, U_3s, vehicle, wind group (mdeg),
+/// mirrored, track (mm).
+pub(super) fn scenario_row(r: &sqlx::sqlite::SqliteRow, at: usize) -> ScenarioRow {
+    ScenarioRow {
+        beta_deg: r.get(at),
+        lane: r.get::<i64, _>(at + 1) as u32,
+        u3s: r.get(at + 2),
+        vehicle: r.get(at + 3),
+        wind_group_mdeg: r.get(at + 4),
+        mirrored: r.get(at + 5),
+        track_mm: r.get(at + 6),
     }
 }
 
@@ -558,15 +558,7 @@ impl CampaignStore for SqliteStore {
         let has_result = r.get::<Option<i64>, _>(11).is_some();
         Ok(ReplayJob {
             sources,
-            scenario: ScenarioRow {
-                beta_deg: r.get(0),
-                lane: r.get::<i64, _>(1) as u32,
-                u3s: r.get(2),
-                vehicle: r.get(3),
-                wind_group_mdeg: r.get(4),
-                mirrored: r.get(5),
-                track_mm: r.get(6),
-            },
+            scenario: scenario_row(&r, 0),
             record: r.get::<i64, _>(7) as u64,
             speed_m_s: r.get(8),
             wind_seed: r.get::<i64, _>(9) as u64,

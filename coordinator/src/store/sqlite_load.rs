@@ -29,15 +29,7 @@ async fn scenarios(s: &SqliteStore) -> Result<Vec<StoredScenario>, StoreError> {
         }
         out.push(StoredScenario {
             id,
-            row: ScenarioRow {
-                beta_deg: r.get(1),
-                lane: r.get::<i64, _>(2) as u32,
-                u3s: r.get(3),
-                vehicle: r.get(4),
-                wind_group_mdeg: r.get(5),
-                mirrored: r.get(6),
-                track_mm: r.get(7),
-            },
+            row: super::sqlite::scenario_row(r, 1),
             records: r.get::<i64, _>(8) as u64,
         });
     }

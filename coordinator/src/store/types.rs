@@ -296,6 +296,19 @@ pub struct ScenarioKey {
     pub vehicle: String,
 }
 
+impl ScenarioKey {
+    /// The key of scenario `scenario_id` with row `s`.
+    pub fn new(scenario_id: i64, s: &ScenarioRow) -> ScenarioKey {
+        ScenarioKey {
+            scenario_id,
+            beta_deg: s.beta_deg,
+            lane: s.lane,
+            u3s_m_s: s.u3s,
+            vehicle: s.vehicle.clone(),
+        }
+    }
+}
+
 /// One stored result with its scenario, record and speed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResultRecord {
