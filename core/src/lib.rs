@@ -23,7 +23,11 @@ pub mod wind;
 
 pub use config::{Bridge, Campaign, CampaignSources};
 
-/// The solver version every result records: the crate version.
-pub const SOLVER_VERSION: &str = env!("CARGO_PKG_VERSION");
+/// The solver version every result records. It names the physics, not the release: it is bumped by
+/// every change that can move a result's bits (an equation, a default, an integration detail), and
+/// only by those, so that results of two solvers are never silently mixed in one campaign
+/// (docs/solver.md, "Solver version"). History: "0.1.0" (the crate version, used before the
+/// constant existed); "1" (the same physics, renamed).
+pub const SOLVER_VERSION: &str = "1";
 pub use error::{ConfigError, InputError};
 pub use modal::{EigenError, ModalError, ModelError};
