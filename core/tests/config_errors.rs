@@ -173,3 +173,19 @@ fn modal_model_errors_name_the_file() {
         "small.toml: structure.haunch.piers: unknown pier `P9`; allowed: P1 to P4"
     );
 }
+
+#[test]
+fn road_rate_and_convective_are_settings_with_named_values() {
+    use wvbi_core::solver::RoadRate;
+    let c = campaign(HEAD).expect("defaults");
+    assert_eq!(c.spec.solver.road_rate, RoadRate::Step);
+    let c = campaign(&format!("{HEAD}[solver]\nroad_rate = \"slope\"\n")).expect("slope");
+    assert_eq!(c.spec.solver.settings().road_rate, RoadRate::Slope);
+    let e = err_text(campaign(&format!(
+        "{HEAD}[solver]\nroad_rate = \"exact\"\n"
+    )));
+    assert!(e.starts_with("bad.toml:"), "{e}");
+    assert!(e.contains("`step`") && e.contains("`slope`"), "{e}");
+    let e = err_text(campaign(&format!("{HEAD}[solver]\nconvective = \"yes\"\n")));
+    assert!(e.starts_with("bad.toml:") && e.contains("bool"), "{e}");
+}

@@ -107,6 +107,53 @@ fn beam_validation_form_and_bridge_commands() {
         hist.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The tyre patch (default 0.25 m) rounds the 1 m bump off; point contact sees its full height.
+    let peak_force = |patch: &str| {
+        let o = run(&[
+            "simulate",
+            "--bridge",
+            "examples/validation/yang_yau_beam.toml",
+            "--vehicle",
+            "examples/vehicles/sprung_mass.toml",
+            "--speed-kmh",
+            "100",
+            "--road",
+            road.to_str().unwrap(),
+            "--tyre-patch-m",
+            patch,
+            "--out",
+            hist.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (h, rows) = csv(&hist);
+        col(&h, &rows, "fz_1").iter().fold(0.0f64, |a, &v| a.max(v))
+    };
+    let (patched, point) = (peak_force("0.25"), peak_force("0"));
+    assert!(
+        point > patched * 1.005,
+        "point {point} vs patched {patched}"
+    );
+    let o = run(&[
+        "simulate",
+        "--bridge",
+        "examples/validation/yang_yau_beam.toml",
+        "--vehicle",
+        "examples/vehicles/sprung_mass.toml",
+        "--speed-kmh",
+        "100",
+        "--road",
+        road.to_str().unwrap(),
+        "--tyre-patch-m",
+        "-1",
+        "--out",
+        hist.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("--tyre-patch-m -1") && e.contains("allowed 0"),
+        "{e}"
+    );
     std::fs::write(&road, "x,z\n0,0\n1,zz\n").unwrap();
     let o = run(&[
         "simulate",

@@ -204,6 +204,19 @@ struct SimulateArgs {
     /// Validation form: time step, s (the campaign form uses [solver] dt_s).
     #[arg(long, default_value_t = 0.01)]
     dt: f64,
+    /// Validation form: length of the tyre contact patch over which the road file is averaged, m
+    /// (0 = point contact; the campaign form uses [solver] tyre_patch_m).
+    #[arg(long, default_value_t = 0.25, allow_negative_numbers = true)]
+    tyre_patch_m: f64,
+    /// Validation form: how the road's rate enters the tyre dampers: `step` (the road's increment over
+    /// the time step / Δt) or `slope` (slope × speed at the contact; the campaign form uses [solver]
+    /// road_rate).
+    #[arg(long, default_value = "step", value_parser = ["step", "slope"])]
+    road_rate: String,
+    /// Validation form: leave out the convective term V·φ′·q of the deck's velocity under a wheel
+    /// (the campaign form uses [solver] convective).
+    #[arg(long)]
+    no_convective: bool,
     /// Validation form: deck x of the vehicle centroid at t = 0, m (default: the start of the deck).
     #[arg(long)]
     start_x: Option<f64>,
@@ -404,6 +417,13 @@ fn run(cli: Cli) -> Result<()> {
                 speed_mps,
                 road: (a.road != "flat").then(|| PathBuf::from(&a.road)),
                 dt: a.dt,
+                tyre_patch_m: a.tyre_patch_m,
+                road_rate: if a.road_rate == "slope" {
+                    wvbi_core::solver::RoadRate::Slope
+                } else {
+                    wvbi_core::solver::RoadRate::Step
+                },
+                convective: !a.no_convective,
                 start_x: a.start_x.unwrap_or(bridge_start),
                 probes,
                 probe_names: a.probe_x,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use wvbi_core::road::RoadTable;
-use wvbi_core::solver::{simulate, Crossing, History, NoForcing, Road, SolverSettings};
+use wvbi_core::solver::{simulate, Crossing, History, NoForcing, Road, RoadRate, SolverSettings};
 use wvbi_core::vehicle::VehicleFile;
 
 use super::bridge::load_modal;
@@ -18,6 +18,10 @@ pub struct ValidationArgs {
     pub speed_mps: f64,
     pub road: Option<PathBuf>,
     pub dt: f64,
+    /// Tyre patch over which a road file is averaged, m (0 = point contact).
+    pub tyre_patch_m: f64,
+    pub road_rate: RoadRate,
+    pub convective: bool,
     pub start_x: f64,
     pub probes: Vec<f64>,
     /// The probe positions as written on the command line (they name the columns).
@@ -57,6 +61,11 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
         "--dt {}: allowed 0 to 0.1 s",
         a.dt
     );
+    anyhow::ensure!(
+        a.tyre_patch_m.is_finite() && (0.0..=5.0).contains(&a.tyre_patch_m),
+        "--tyre-patch-m {}: allowed 0 (point contact) to 5 m",
+        a.tyre_patch_m
+    );
     let bridge = load_modal(&a.bridge)?;
     let vtext = std::fs::read_to_string(&a.vehicle)
         .with_context(|| format!("{}: cannot read", a.vehicle.display()))?;
@@ -67,6 +76,7 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
             s: &t.x,
             windward: &t.windward,
             leeward: &t.leeward,
+            patch_m: a.tyre_patch_m,
         },
         None => Road::Flat,
     };
@@ -93,6 +103,8 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
         initial_modes: None,
         settings: SolverSettings {
             dt_s: a.dt,
+            road_rate: a.road_rate,
+            convective: a.convective,
             ..Default::default()
         },
     };

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::loads::deck::SkewRule;
-use crate::solver::SolverSettings;
+use crate::solver::{RoadRate, SolverSettings};
 
 /// `[solver]`: integration, loads and the bridge's modal model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -15,6 +15,13 @@ pub struct SolverSection {
     pub newmark_gamma: f64,
     /// Tyre–pavement friction coefficient μ_c (paper: 0.7).
     pub friction: f64,
+    /// How the road's rate enters the tyre dampers: "step" (the increment of the road the tyre sees
+    /// over the time step, divided by Δt; default) or "slope" (slope × speed at the contact point)
+    /// **(choice; see `solver::RoadRate` and docs/solver.md)**.
+    pub road_rate: RoadRate,
+    /// Include the convective term V·φ′(x)·q in the deck's velocity under a moving contact **(choice:
+    /// true; see `solver::SolverSettings::convective`)**.
+    pub convective: bool,
     /// Air density ρ, kg/m³ **(choice: 1.225)**.
     pub air_density_kg_m3: f64,
     /// How skew wind loads the deck: "cosine" (normal components, default) or "full".
@@ -45,6 +52,8 @@ impl Default for SolverSection {
             newmark_beta: s.newmark_beta,
             newmark_gamma: s.newmark_gamma,
             friction: s.friction,
+            road_rate: s.road_rate,
+            convective: s.convective,
             air_density_kg_m3: 1.225,
             skew_rule: SkewRule::Cosine,
             m1: 0.5,
@@ -65,6 +74,8 @@ impl SolverSection {
             newmark_beta: self.newmark_beta,
             newmark_gamma: self.newmark_gamma,
             friction: self.friction,
+            road_rate: self.road_rate,
+            convective: self.convective,
         }
     }
 }

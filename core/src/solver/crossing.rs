@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::error::SolverError;
-use super::road::Road;
+use super::road::{Road, RoadRate};
 use crate::modal::ModalModel;
 use crate::vehicle::VehicleModel;
 
@@ -19,6 +19,14 @@ pub struct SolverSettings {
     pub newmark_gamma: f64,
     /// Tyre–pavement friction coefficient μ_c of Eq. 5 (paper: 0.7).
     pub friction: f64,
+    /// How the road's rate enters the tyre dampers **(choice: [`RoadRate::Step`], the increment over
+    /// the step; the paper is silent)**.
+    pub road_rate: RoadRate,
+    /// Whether the deck's velocity under a moving contact includes the convective term V·φ′(x)·q of
+    /// d/dt[φ(x(t)) q(t)] = φ q̇ + V φ′ q **(choice: true, the exact kinematics; the paper is silent)**.
+    /// The term is applied with the second-order Newmark predictor of the step (q + Δt q̇ + ½Δt² q̈),
+    /// like the off-diagonal aeroelastic coupling, so that the effective system stays symmetric.
+    pub convective: bool,
 }
 
 impl Default for SolverSettings {
@@ -28,6 +36,8 @@ impl Default for SolverSettings {
             newmark_beta: 0.25,
             newmark_gamma: 0.5,
             friction: 0.7,
+            road_rate: RoadRate::Step,
+            convective: false,
         }
     }
 }
@@ -157,10 +167,28 @@ impl Crossing<'_> {
             s,
             windward,
             leeward,
+            patch_m,
         } = self.road
         {
             length("road table windward", windward.len(), s.len())?;
             length("road table leeward", leeward.len(), s.len())?;
+            all_finite("road table s", s)?;
+            all_finite("road table windward", windward)?;
+            all_finite("road table leeward", leeward)?;
+            if s.windows(2).any(|w| w[1] <= w[0]) {
+                return Err(SolverError::invalid(
+                    "road table s",
+                    "not increasing",
+                    "must increase strictly",
+                ));
+            }
+            if !(patch_m.is_finite() && patch_m >= 0.0) {
+                return Err(SolverError::invalid(
+                    "tyre patch",
+                    patch_m,
+                    "must be zero (point contact) or a positive length",
+                ));
+            }
         }
         Ok(())
     }

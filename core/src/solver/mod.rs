@@ -27,5 +27,5 @@ pub use error::{Factorisation, SolverError};
 pub use observe::{
     AccidentMaxima, AccidentMode, History, HistoryRecorder, JobResult, Maximum, Observer, StepView,
 };
-pub use road::Road;
+pub use road::{Road, RoadRate};
 pub use step::{CoupledSystem, Dimensions};

@@ -74,6 +74,8 @@ pub(super) struct ContactShapes {
     alpha: Vec<f64>,
     /// p per node over the lateral range.
     p: Vec<f64>,
+    /// 1 / (x_{j+1} − x_j) per element, for the slope rows φ′ of the convective term.
+    inv_dx: Vec<f64>,
     nvr: usize,
     nlr: usize,
 }
@@ -98,10 +100,13 @@ impl ContactShapes {
                 p.push(at(order.perm[k], j, 0));
             }
         }
+        let x = &b.girders[girder].x;
+        let inv_dx = x.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect();
         ContactShapes {
             h,
             alpha,
             p,
+            inv_dx,
             nvr,
             nlr,
         }
@@ -122,6 +127,39 @@ impl ContactShapes {
         let w0 = 1.0 - weight;
         for k in 0..n {
             out[k] = w0 * (h0[k] + e * a0[k]) + weight * (h1[k] + e * a1[k]);
+        }
+    }
+
+    /// d/dx of the vertical row (h + e α) in the element after `node` (the shapes are linear between
+    /// nodes, so the slope is constant over an element).
+    #[inline]
+    pub fn vertical_slope(&self, node: usize, e: f64, out: &mut [f64]) {
+        let n = self.nvr;
+        let (h0, h1) = (
+            &self.h[node * n..(node + 1) * n],
+            &self.h[(node + 1) * n..(node + 2) * n],
+        );
+        let (a0, a1) = (
+            &self.alpha[node * n..(node + 1) * n],
+            &self.alpha[(node + 1) * n..(node + 2) * n],
+        );
+        let k = self.inv_dx[node];
+        for i in 0..n {
+            out[i] = k * ((h1[i] - h0[i]) + e * (a1[i] - a0[i]));
+        }
+    }
+
+    /// d/dx of the lateral row in the element after `node`.
+    #[inline]
+    pub fn lateral_slope(&self, node: usize, out: &mut [f64]) {
+        let n = self.nlr;
+        let (p0, p1) = (
+            &self.p[node * n..(node + 1) * n],
+            &self.p[(node + 1) * n..(node + 2) * n],
+        );
+        let k = self.inv_dx[node];
+        for i in 0..n {
+            out[i] = k * (p1[i] - p0[i]);
         }
     }
 
@@ -484,6 +522,16 @@ impl<'a> Plan<'a> {
         };
         plan.probe_rows = plan.probe_rows();
         Ok(plan)
+    }
+
+    /// dx/ds: +1 eastbound, −1 westbound (the crossing runs mirrored).
+    #[inline]
+    pub fn deck_direction(&self) -> f64 {
+        if self.c.westbound {
+            -1.0
+        } else {
+            1.0
+        }
     }
 
     /// Deck x of travel coordinate s.

@@ -48,6 +48,8 @@ struct State {
 struct Work {
     /// phi[ci] holds the contact's row over its range (full length nm for simple indexing).
     phi: Vec<f64>,
+    /// dphi[ci]: d/dx of the contact's row (filled only with `solver.convective`).
+    dphi: Vec<f64>,
     dinv_phi: Vec<f64>,
     on_deck: Vec<bool>,
     road_r: Vec<f64>,
@@ -81,6 +83,7 @@ impl Work {
         let (nb, nw) = (p.vehicle.body.len(), p.vehicle.wheel.len());
         Work {
             phi: vec![0.0; nc * nm],
+            dphi: vec![0.0; nc * nm],
             dinv_phi: vec![0.0; nc * nm],
             on_deck: vec![false; nc],
             road_r: vec![0.0; nc],
@@ -316,6 +319,7 @@ fn locate(p: &Plan, t: f64, w: &mut Work) -> f64 {
     let (c, b, nm) = (p.c, p.c.bridge, p.nm);
     let Work {
         phi,
+        dphi,
         on_deck,
         road_r,
         road_rd,
@@ -323,34 +327,47 @@ fn locate(p: &Plan, t: f64, w: &mut Work) -> f64 {
         ..
     } = w;
     let s_cg = c.start_s + c.speed * t;
+    let settings = &c.settings;
     for (ci, ct) in c.vehicle.contacts.iter().enumerate() {
         let sc = s_cg + ct.x_offset;
         let r = p.range[ci].clone();
         let row = &mut phi[ci * nm + r.start..ci * nm + r.end];
+        let drow = &mut dphi[ci * nm + r.start..ci * nm + r.end];
         let hint = node_hint[ci];
         match b.locate_from(c.girder, p.deck_x(sc), (hint != usize::MAX).then_some(hint)) {
             Some(at) => {
                 node_hint[ci] = at.node;
                 on_deck[ci] = true;
+                let e = c.lane_offset + ct.y_offset;
                 match ct.direction {
                     ContactDirection::Vertical => {
-                        p.shapes
-                            .vertical(at.node, at.weight, c.lane_offset + ct.y_offset, row)
+                        p.shapes.vertical(at.node, at.weight, e, row);
+                        if settings.convective {
+                            p.shapes.vertical_slope(at.node, e, drow);
+                        }
                     }
-                    ContactDirection::Lateral => p.shapes.lateral(at.node, at.weight, row),
+                    ContactDirection::Lateral => {
+                        p.shapes.lateral(at.node, at.weight, row);
+                        if settings.convective {
+                            p.shapes.lateral_slope(at.node, drow);
+                        }
+                    }
                 }
             }
             None => {
                 if on_deck[ci] {
                     row.fill(0.0);
+                    drow.fill(0.0);
                 }
                 on_deck[ci] = false;
             }
         }
         if ct.direction == ContactDirection::Vertical {
-            let (rr, slope) = c.road.at(ct.track, sc);
+            let (rr, rd) =
+                c.road
+                    .excitation(ct.track, sc, c.speed, settings.dt_s, settings.road_rate);
             road_r[ci] = rr;
-            road_rd[ci] = slope * c.speed;
+            road_rd[ci] = rd;
         }
     }
     s_cg
@@ -373,6 +390,7 @@ fn assemble_rhs(
     let (perm, c_modal) = (&p.order.perm, &p.bridge.c_modal);
     let Work {
         phi,
+        dphi,
         on_deck,
         road_r,
         road_rd,
@@ -382,6 +400,8 @@ fn assemble_rhs(
         upred,
         ..
     } = w;
+    let convective = p.c.settings.convective;
+    let v_x = p.deck_direction() * p.c.speed;
     fq.fill(0.0);
     forcing.bridge(step, t, fq);
     for k in 0..nm {
@@ -425,9 +445,23 @@ fn assemble_rhs(
         if on_deck[ci] {
             pred -= dot(row, &upred[r.clone()]);
         }
+        // The deck's convective velocity V φ′ q under the contact, with the predictor of q.
+        let conv = if convective && on_deck[ci] {
+            let drow = &dphi[ci * nm + r.start..ci * nm + r.end];
+            let (dq, dqd, dqdd) = (
+                dot(drow, &q[r.clone()]),
+                dot(drow, &qd[r.clone()]),
+                dot(drow, &qdd[r.clone()]),
+            );
+            v_x * (dq + dt * dqd + 0.5 * dt * dt * dqdd)
+        } else {
+            0.0
+        };
         let r_eff = match ct.direction {
-            ContactDirection::Vertical => ct.stiffness * road_r[ci] + ct.damping * road_rd[ci],
-            ContactDirection::Lateral => 0.0,
+            ContactDirection::Vertical => {
+                ct.stiffness * road_r[ci] + ct.damping * (road_rd[ci] + conv)
+            }
+            ContactDirection::Lateral => ct.damping * conv,
         };
         // C_contact (a1 x + a4 ẋ + a5 ẍ) = c a (aᵀ …) and the road's k r + c ṙ along a = [−φ; e_w].
         let f = ct.damping * pred + r_eff;
@@ -687,10 +721,15 @@ fn newmark_update(p: &Plan, st: &mut State, w: &Work) {
 fn contact_forces(p: &Plan, st: &State, w: &mut Work) {
     let nm = p.nm;
     let (q, qd, v, vd) = (&st.q, &st.qd, &st.v, &st.vd);
+    let convective = p.c.settings.convective;
+    let v_x = p.deck_direction() * p.c.speed;
     for (ci, ct) in p.c.vehicle.contacts.iter().enumerate() {
         let r = p.range[ci].clone();
         let row = &w.phi[ci * nm + r.start..ci * nm + r.end];
-        let (ud, udd) = (dot(row, &q[r.clone()]), dot(row, &qd[r]));
+        let (ud, mut udd) = (dot(row, &q[r.clone()]), dot(row, &qd[r.clone()]));
+        if convective && w.on_deck[ci] {
+            udd += v_x * dot(&w.dphi[ci * nm + r.start..ci * nm + r.end], &q[r]);
+        }
         let (uw, uwd) = ct.dof.map_or((0.0, 0.0), |d| (v[d], vd[d]));
         w.force[ci] = match ct.direction {
             ContactDirection::Vertical => {
