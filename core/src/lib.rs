@@ -28,7 +28,8 @@ pub use config::{Bridge, Campaign, CampaignSources};
 /// only by those, so that results of two solvers are never silently mixed in one campaign
 /// (docs/solver.md, "Solver version"). History: "0.1.0" (the crate version, used before the
 /// constant existed); "1" (the same physics, renamed); "2" (the road's rate in the tyre dampers is its increment over the
-/// step, `solver.road_rate = "step"`; road tables are averaged over the tyre patch).
-pub const SOLVER_VERSION: &str = "2";
+/// step, `solver.road_rate = "step"`; road tables are averaged over the tyre patch); "3" (the deck's
+/// velocity under a moving contact includes the convective term V·φ′·q, `solver.convective`).
+pub const SOLVER_VERSION: &str = "3";
 pub use error::{ConfigError, InputError};
 pub use modal::{EigenError, ModalError, ModelError};

@@ -93,23 +93,8 @@ fn beam_validation_form_and_bridge_commands() {
     // The same with the beam TOML directly and a tabulated road.
     let road = dir.path().join("road.csv");
     std::fs::write(&road, "x,z\n-10,0\n5,0\n5.5,0.01\n6,0\n40,0\n").unwrap();
-    let o = run(&[
-        "simulate",
-        "--bridge",
-        "examples/validation/yang_yau_beam.toml",
-        "--vehicle",
-        "examples/vehicles/sprung_mass.toml",
-        "--speed-kmh",
-        "100",
-        "--road",
-        road.to_str().unwrap(),
-        "--out",
-        hist.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // The tyre patch (default 0.25 m) rounds the 1 m bump off; point contact sees its full height.
-    let peak_force = |patch: &str| {
-        let o = run(&[
+    let on_road = |extra: &[&str]| {
+        let mut args = vec![
             "simulate",
             "--bridge",
             "examples/validation/yang_yau_beam.toml",
@@ -119,11 +104,17 @@ fn beam_validation_form_and_bridge_commands() {
             "100",
             "--road",
             road.to_str().unwrap(),
-            "--tyre-patch-m",
-            patch,
             "--out",
             hist.to_str().unwrap(),
-        ]);
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let o = on_road(&[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The tyre patch (default 0.25 m) rounds the 1 m bump off; point contact sees its full height.
+    let peak_force = |patch: &str| {
+        let o = on_road(&["--tyre-patch-m", patch]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let (h, rows) = csv(&hist);
         col(&h, &rows, "fz_1").iter().fold(0.0f64, |a, &v| a.max(v))
@@ -133,21 +124,7 @@ fn beam_validation_form_and_bridge_commands() {
         point > patched * 1.005,
         "point {point} vs patched {patched}"
     );
-    let o = run(&[
-        "simulate",
-        "--bridge",
-        "examples/validation/yang_yau_beam.toml",
-        "--vehicle",
-        "examples/vehicles/sprung_mass.toml",
-        "--speed-kmh",
-        "100",
-        "--road",
-        road.to_str().unwrap(),
-        "--tyre-patch-m",
-        "-1",
-        "--out",
-        hist.to_str().unwrap(),
-    ]);
+    let o = on_road(&["--tyre-patch-m", "-1"]);
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -155,19 +132,7 @@ fn beam_validation_form_and_bridge_commands() {
         "{e}"
     );
     std::fs::write(&road, "x,z\n0,0\n1,zz\n").unwrap();
-    let o = run(&[
-        "simulate",
-        "--bridge",
-        "examples/validation/yang_yau_beam.toml",
-        "--vehicle",
-        "examples/vehicles/sprung_mass.toml",
-        "--speed-kmh",
-        "100",
-        "--road",
-        road.to_str().unwrap(),
-        "--out",
-        hist.to_str().unwrap(),
-    ]);
+    let o = on_road(&[]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("road.csv:3:"));
 }

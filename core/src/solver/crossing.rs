@@ -37,7 +37,7 @@ impl Default for SolverSettings {
             newmark_gamma: 0.5,
             friction: 0.7,
             road_rate: RoadRate::Step,
-            convective: false,
+            convective: true,
         }
     }
 }

@@ -116,14 +116,7 @@ impl ContactShapes {
     #[inline]
     pub fn vertical(&self, node: usize, weight: f64, e: f64, out: &mut [f64]) {
         let n = self.nvr;
-        let (h0, h1) = (
-            &self.h[node * n..(node + 1) * n],
-            &self.h[(node + 1) * n..(node + 2) * n],
-        );
-        let (a0, a1) = (
-            &self.alpha[node * n..(node + 1) * n],
-            &self.alpha[(node + 1) * n..(node + 2) * n],
-        );
+        let ((h0, h1), (a0, a1)) = (element(&self.h, n, node), element(&self.alpha, n, node));
         let w0 = 1.0 - weight;
         for k in 0..n {
             out[k] = w0 * (h0[k] + e * a0[k]) + weight * (h1[k] + e * a1[k]);
@@ -135,14 +128,7 @@ impl ContactShapes {
     #[inline]
     pub fn vertical_slope(&self, node: usize, e: f64, out: &mut [f64]) {
         let n = self.nvr;
-        let (h0, h1) = (
-            &self.h[node * n..(node + 1) * n],
-            &self.h[(node + 1) * n..(node + 2) * n],
-        );
-        let (a0, a1) = (
-            &self.alpha[node * n..(node + 1) * n],
-            &self.alpha[(node + 1) * n..(node + 2) * n],
-        );
+        let ((h0, h1), (a0, a1)) = (element(&self.h, n, node), element(&self.alpha, n, node));
         let k = self.inv_dx[node];
         for i in 0..n {
             out[i] = k * ((h1[i] - h0[i]) + e * (a1[i] - a0[i]));
@@ -153,10 +139,7 @@ impl ContactShapes {
     #[inline]
     pub fn lateral_slope(&self, node: usize, out: &mut [f64]) {
         let n = self.nlr;
-        let (p0, p1) = (
-            &self.p[node * n..(node + 1) * n],
-            &self.p[(node + 1) * n..(node + 2) * n],
-        );
+        let (p0, p1) = element(&self.p, n, node);
         let k = self.inv_dx[node];
         for i in 0..n {
             out[i] = k * (p1[i] - p0[i]);
@@ -166,15 +149,21 @@ impl ContactShapes {
     #[inline]
     pub fn lateral(&self, node: usize, weight: f64, out: &mut [f64]) {
         let n = self.nlr;
-        let (p0, p1) = (
-            &self.p[node * n..(node + 1) * n],
-            &self.p[(node + 1) * n..(node + 2) * n],
-        );
+        let (p0, p1) = element(&self.p, n, node);
         let w0 = 1.0 - weight;
         for k in 0..n {
             out[k] = w0 * p0[k] + weight * p1[k];
         }
     }
+}
+
+/// The rows of a node-major table at `node` and `node + 1` (the two ends of an element), `n` per node.
+#[inline]
+fn element(v: &[f64], n: usize, node: usize) -> (&[f64], &[f64]) {
+    (
+        &v[node * n..(node + 1) * n],
+        &v[(node + 1) * n..(node + 2) * n],
+    )
 }
 
 /// Newmark integration constants a0…a5 (Bathe's notation).

@@ -2,8 +2,8 @@
 //! state transition x(t) → x(t + Δt) of a planned [`CoupledSystem`], on buffers allocated once.
 //!
 //! A step locates the contacts on the deck, assembles the effective right-hand side (external forcing,
-//! Newmark history terms, static wheel loads, road irregularity and the explicit off-diagonal
-//! aeroelastic coupling), eliminates the bridge block with the Woodbury identity per group of contacts
+//! Newmark history terms, static wheel loads, road irregularity, the deck's convective velocity under
+//! the contacts and the explicit off-diagonal aeroelastic coupling), eliminates the bridge block with the Woodbury identity per group of contacts
 //! that share modes, solves the vehicle on its wheel DOFs with the bridge's flexibility at the contacts,
 //! recovers the modes and updates velocities and accelerations. It then evaluates the contact forces
 //! and the Eq. 5 ratios that observers see. Every factorisation that fails is an error, and so is a
