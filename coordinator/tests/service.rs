@@ -60,7 +60,7 @@ fn result(job: &pb::Job, eta_g: f64) -> pb::JobResult {
         eta_g: m,
         governing_mode: 2,
         wall_time_ms: 5,
-        solver_version: "test".into(),
+        solver_version: wvbi_core::SOLVER_VERSION.into(),
         steps: 10,
     }
 }
@@ -70,6 +70,7 @@ async fn register(c: &mut CoordinatorClient<Channel>) -> u64 {
         pb::RegisterRequest {
             worker_name: "t".into(),
             threads: 1,
+            solver_version: wvbi_core::SOLVER_VERSION.into(),
             ..Default::default()
         },
         TOKEN,
@@ -114,19 +115,24 @@ async fn report(
     .into_inner()
 }
 
-/// A coordinator on `db` with the test campaign, and its store.
+/// A coordinator on `db` with the test campaign, serving workers of `solver_version`, and its store.
 async fn start_with(
     db: &std::path::Path,
     tls: Option<service::Tls>,
+    solver_version: &str,
 ) -> (service::Running, Arc<SqliteStore>) {
     let src = sources();
     let campaign = service::validate(&src).unwrap();
     let store = Arc::new(SqliteStore::open_coordinator(db).await.unwrap());
-    let (_, loaded) = service::prepare(&*store, &src, &campaign).await.unwrap();
+    let loaded = service::prepare(&*store, &src, &campaign, false)
+        .await
+        .unwrap()
+        .loaded;
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
         .token(TOKEN)
         .tls(tls)
+        .solver_version(solver_version)
         .start(listener)
         .await
         .unwrap();
@@ -134,7 +140,7 @@ async fn start_with(
 }
 
 async fn start(db: &std::path::Path) -> (service::Running, Arc<SqliteStore>) {
-    start_with(db, None).await
+    start_with(db, None, wvbi_core::SOLVER_VERSION).await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -409,11 +415,15 @@ async fn tls_serves_a_worker_that_trusts_the_ca_and_refuses_plain_text() {
     let src = sources();
     let campaign = service::validate(&src).unwrap();
     let store = Arc::new(MemoryStore::new());
-    let (_, loaded) = service::prepare(&*store, &src, &campaign).await.unwrap();
+    let loaded = service::prepare(&*store, &src, &campaign, false)
+        .await
+        .unwrap()
+        .loaded;
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
         .token(TOKEN)
         .tls(Some(tls))
+        .solver_version(wvbi_worker::Mode::BenchNoOp.solver_version())
         .start(listener)
         .await
         .unwrap();
@@ -464,7 +474,8 @@ async fn tls_serves_a_worker_that_trusts_the_ca_and_refuses_plain_text() {
 async fn a_replay_that_differs_from_the_stored_result_fails() {
     let tmp = tempfile::tempdir().unwrap();
     let db = tmp.path().join("replay.sqlite");
-    let (running, store) = start(&db).await;
+    let noop = wvbi_worker::Mode::BenchNoOp.solver_version();
+    let (running, store) = start_with(&db, None, &noop).await;
     // The no-op worker reports made-up maxima (η = 0.5), which a real replay cannot reproduce.
     let cfg = wvbi_worker::Config {
         coordinator: format!("http://{}", running.addr),
@@ -496,4 +507,160 @@ async fn a_replay_that_differs_from_the_stored_result_fails() {
         stderr.contains("DIFFERS from the stored result"),
         "{stderr}"
     );
+}
+
+/// A coordinator over an in-memory store with the test campaign (this build's solver version).
+async fn start_memory() -> (service::Running, Arc<MemoryStore>) {
+    let src = sources();
+    let campaign = service::validate(&src).unwrap();
+    let store = Arc::new(MemoryStore::new());
+    let loaded = service::prepare(&*store, &src, &campaign, false)
+        .await
+        .unwrap()
+        .loaded;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
+        .token(TOKEN)
+        .start(listener)
+        .await
+        .unwrap();
+    (running, store)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_of_another_solver_version_is_refused_and_stops() {
+    let (running, store) = start_memory().await;
+    let url = format!("http://{}", running.addr);
+    let mut c = CoordinatorClient::connect(url.clone()).await.unwrap();
+    let ours = wvbi_core::SOLVER_VERSION;
+    for theirs in ["0.9", "", "1+bench-noop"] {
+        let e = c
+            .register(req(
+                pb::RegisterRequest {
+                    worker_name: "old".into(),
+                    solver_version: theirs.into(),
+                    ..Default::default()
+                },
+                TOKEN,
+            ))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::FailedPrecondition, "{e:?}");
+        let shown = if theirs.is_empty() { "(none)" } else { theirs };
+        assert!(
+            e.message()
+                .starts_with(&format!("worker solver version {shown}, coordinator {ours}: ")),
+            "{}",
+            e.message()
+        );
+    }
+    // A refused worker is not registered.
+    assert!(store.status(0).await.unwrap().workers.is_empty());
+    // The worker treats the refusal as fatal: it stops at once instead of retrying.
+    let cfg = wvbi_worker::Config {
+        coordinator: url,
+        token: TOKEN.into(),
+        ca_pem: None,
+        threads: 1,
+        cache_mb: 0,
+        name: "noop".into(),
+        mode: wvbi_worker::Mode::BenchNoOp,
+        lease_batch: 4,
+        give_up_after: None,
+    };
+    let (_stop, rx) = tokio::sync::watch::channel(false);
+    let e = tokio::time::timeout(Duration::from_secs(10), wvbi_worker::run(cfg, rx))
+        .await
+        .expect("the worker stops at once")
+        .expect_err("refused");
+    assert!(
+        matches!(&e, wvbi_worker::Fatal::Refused(m)
+            if m.starts_with(&format!("worker solver version {ours}+bench-noop, coordinator {ours}: "))),
+        "{e:?}"
+    );
+    assert_eq!(store.state_counts().await.unwrap().done, 0);
+    running.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_result_of_another_solver_version_than_its_worker_is_rejected() {
+    let (running, store) = start_memory().await;
+    let mut c = CoordinatorClient::connect(format!("http://{}", running.addr))
+        .await
+        .unwrap();
+    let w = register(&mut c).await;
+    let jobs = lease(&mut c, w, 10).await;
+    assert_eq!(jobs.len(), 2);
+    let mut other = result(&jobs[0], 0.4);
+    other.solver_version = "0.9".into();
+    let r = report(&mut c, w, vec![other, result(&jobs[1], 0.4)], vec![]).await;
+    assert_eq!((r.accepted, r.rejected_job_ids), (1, vec![jobs[0].job_id]));
+    let stored = store.results(&Filter::default()).await.unwrap();
+    assert_eq!(stored.len(), 1);
+    assert_eq!(stored[0].job_id, jobs[1].job_id);
+    assert_eq!(stored[0].result.solver_version, wvbi_core::SOLVER_VERSION);
+    // The job stays leased: the same result with the right version is taken.
+    let r = report(&mut c, w, vec![result(&jobs[0], 0.4)], vec![]).await;
+    assert_eq!(r.accepted, 1);
+    running.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn resuming_results_of_another_solver_version_needs_consent_and_writes_nothing_before() {
+    let src = sources();
+    let campaign = service::validate(&src).unwrap();
+    let store = MemoryStore::new();
+    service::prepare(&store, &src, &campaign, false)
+        .await
+        .unwrap();
+    let old = wvbi_coordinator::store::ResultRow {
+        job_id: 1,
+        attempt: 1,
+        eta: [None; 4],
+        governing: None,
+        steps: 1,
+        solver_version: "0.9".into(),
+        worker_id: 1,
+        wall_time_ms: 1,
+        wind_seed: 0,
+        road_seed: 0,
+    };
+    store
+        .commit(wvbi_coordinator::store::WriteSet {
+            results: vec![old],
+            ..Default::default()
+        })
+        .await
+        .unwrap();
+    // An extended campaign on it: refused before the extension is applied.
+    let mut more = src.clone();
+    more.campaign_text = more.campaign_text.replace("records = 2", "records = 3");
+    let more_campaign = service::validate(&more).unwrap();
+    let e = service::prepare(&store, &more, &more_campaign, false)
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(
+            &e,
+            service::ServiceError::SolverVersion(service::SolverVersionError::StoredResults(_))
+        ),
+        "{e:?}"
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains(&format!(
+            "1 result of solver version 0.9; this coordinator's solver version is {}",
+            wvbi_core::SOLVER_VERSION
+        )) && msg.contains("--accept-solver-change"),
+        "{msg}"
+    );
+    assert_eq!(store.load().await.unwrap().chains.len(), 2, "nothing applied");
+    // With consent: applied, and the change is reported for the warning.
+    let p = service::prepare(&store, &more, &more_campaign, true)
+        .await
+        .unwrap();
+    assert_eq!(p.loaded.chains.len(), 3);
+    let change = p.solver_change.expect("the change to warn of");
+    assert_eq!(change.stored.len(), 1);
+    assert_eq!(change.stored[0].solver_version, "0.9");
 }

@@ -34,6 +34,18 @@ pub enum Mode {
     BenchNoOp,
 }
 
+impl Mode {
+    /// The solver version the worker registers with and its results carry: `wvbi_core::SOLVER_VERSION`,
+    /// or in the no-op mode that version with the suffix `+bench-noop`, which only the coordinator of
+    /// `wvbi bench farm` accepts (so that no-op results never reach a real campaign).
+    pub fn solver_version(self) -> String {
+        match self {
+            Mode::Solver => wvbi_core::SOLVER_VERSION.to_string(),
+            Mode::BenchNoOp => format!("{}+bench-noop", wvbi_core::SOLVER_VERSION),
+        }
+    }
+}
+
 /// Worker settings.
 #[derive(Debug, Clone)]
 pub struct Config {
@@ -284,7 +296,7 @@ pub fn to_pb_result(job: &pb::Job, r: &JobResult, wall_ms: u64) -> pb::JobResult
             Some(AccidentMode::Yawing) => 2,
         },
         wall_time_ms: wall_ms,
-        solver_version: wvbi_core::SOLVER_VERSION.into(),
+        solver_version: Mode::Solver.solver_version(),
         steps: r.steps as u64,
     }
 }
@@ -304,7 +316,7 @@ fn noop_result(job: &pb::Job) -> pb::JobResult {
         eta_g: m,
         governing_mode: 0,
         wall_time_ms: 0,
-        solver_version: format!("{}+bench-noop", wvbi_core::SOLVER_VERSION),
+        solver_version: Mode::BenchNoOp.solver_version(),
         steps: 0,
     }
 }
@@ -384,7 +396,7 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                 hostname: hostname(),
                 threads: threads as u32,
                 cache_mb: cfg.cache_mb,
-                solver_version: wvbi_core::SOLVER_VERSION.into(),
+                solver_version: cfg.mode.solver_version(),
                 cpu_features: cpu_features(),
             }))
             .await;

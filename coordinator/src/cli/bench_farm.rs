@@ -94,12 +94,16 @@ pub fn bench_farm(jobs: u64, workers: usize, batch: usize, json: bool) -> Result
         let t_setup = Instant::now();
         let campaign = service::validate(&src)?;
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
-        let (_, loaded) = service::prepare(&*store, &src, &campaign).await?;
+        let loaded = service::prepare(&*store, &src, &campaign, false)
+            .await?
+            .loaded;
         let total = loaded.jobs.len() as u64;
         let token = random_token();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
             .token(token.clone())
+            // The no-op workers' results carry their own solver version, never this build's.
+            .solver_version(wvbi_worker::Mode::BenchNoOp.solver_version())
             .start(listener)
             .await?;
         let setup_s = t_setup.elapsed().as_secs_f64();

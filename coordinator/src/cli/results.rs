@@ -31,6 +31,10 @@ pub struct ResultsArgs {
     /// Only this record index.
     #[arg(long)]
     pub record: Option<u64>,
+    /// Only results of this solver version; with --vc, the records whose every result is of it
+    /// (without it, --vc lists every decided V_c, also one decided from results of several versions).
+    #[arg(long)]
+    pub solver_version: Option<String>,
     /// V_c per (scenario, record) instead of η per job.
     #[arg(long)]
     pub vc: bool,
@@ -193,6 +197,7 @@ pub fn results(a: ResultsArgs) -> Result<()> {
         gust: a.gust,
         vehicle: a.vehicle,
         record: a.record,
+        solver_version: a.solver_version,
     };
     let format = Format::of(a.csv, a.json);
     runtime()?.block_on(async move {

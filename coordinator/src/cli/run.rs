@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Result};
-use wvbi_coordinator::service::{self, CoordinatorBuilder, Running};
+use wvbi_coordinator::service::{self, CoordinatorBuilder, Prepared, Running};
 use wvbi_coordinator::store::{default_db, Applied, CampaignStore, SqliteStore};
 use wvbi_coordinator::token::random_token;
 use wvbi_core::CampaignSources;
@@ -27,6 +27,10 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Continue a campaign whose stored results came from another solver version (new results are
+    /// marked with this build's; see docs/solver.md, "Solver version").
+    #[arg(long)]
+    pub accept_solver_change: bool,
 }
 
 /// Reads a campaign and everything it refers to, and validates it (nothing is written on error).
@@ -36,9 +40,13 @@ pub fn load_sources(file: &Path) -> Result<(CampaignSources, wvbi_core::Campaign
     Ok((src, c))
 }
 
-/// Says what applying the campaign did.
-pub fn describe(applied: &Applied, db: &Path) {
-    match applied {
+/// Says what applying the campaign did, and warns of an accepted solver change.
+pub fn describe(prepared: &Prepared, db: &Path) {
+    if let Some(change) = &prepared.solver_change {
+        tracing::warn!("{}: {change}", db.display());
+        eprintln!("warning: {}: {change}", db.display());
+    }
+    match &prepared.applied {
         Applied::Created => eprintln!("{}: new campaign database", db.display()),
         Applied::Unchanged => eprintln!("{}: resuming", db.display()),
         Applied::Extended(what) => eprintln!(
@@ -87,11 +95,16 @@ pub fn run(a: RunArgs) -> Result<()> {
         .max(1);
     runtime()?.block_on(async move {
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
-        let (applied, loaded) = service::prepare(&*store, &src, &campaign).await?;
-        describe(&applied, &db);
+        let prepared =
+            service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
+        describe(&prepared, &db);
         let token = random_token();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-        let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
+        let running = CoordinatorBuilder::new(
+            store.clone(),
+            prepared.loaded,
+            service::policy_of(&campaign),
+        )
             .token(token.clone())
             .start(listener)
             .await?;

@@ -43,6 +43,10 @@ pub struct ServeArgs {
     /// told, at most this long, s.
     #[arg(long, default_value_t = 30.0)]
     pub linger: f64,
+    /// Continue a campaign whose stored results came from another solver version (new results are
+    /// marked with this build's; see docs/solver.md, "Solver version").
+    #[arg(long)]
+    pub accept_solver_change: bool,
 }
 
 fn read_file(p: &Path, what: &str) -> Result<Vec<u8>> {
@@ -78,8 +82,9 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             .unwrap_or_else(|| default_db(&campaign.spec.name));
     runtime()?.block_on(async move {
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
-        let (applied, loaded) = service::prepare(&*store, &src, &campaign).await?;
-        describe(&applied, &db);
+        let prepared =
+            service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
+        describe(&prepared, &db);
         let policy = service::policy_of(&campaign);
         let (token, generated) = serve_token(a.token.as_deref(), a.token_file.as_deref(), &db)?;
         if let Some(p) = generated {
@@ -91,7 +96,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let listener = tokio::net::TcpListener::bind(addr)
             .await
             .with_context(|| format!("--listen {addr}: cannot bind"))?;
-        let running = CoordinatorBuilder::new(store.clone(), loaded, policy)
+        let running = CoordinatorBuilder::new(store.clone(), prepared.loaded, policy)
             .token(token)
             .tls(tls)
             .start(listener)

@@ -102,6 +102,17 @@ fn text(db: &Path, s: &Status) -> String {
             sc.jobs_failed
         );
     }
+    if s.solver_versions.len() > 1 {
+        let v: Vec<String> = s
+            .solver_versions
+            .iter()
+            .map(|c| format!("{} ({} results)", c.solver_version, c.results))
+            .collect();
+        p!(
+            "  solver versions: {} (the campaign mixes solvers; see `wvbi results --solver-version`)",
+            v.join(", ")
+        );
+    }
     p!("  workers: {}", s.workers.len());
     for w in &s.workers {
         p!(

@@ -2,6 +2,7 @@
 
 use wvbi_proto::tonic::Status;
 
+use super::SolverVersionError;
 use crate::store::StoreError;
 
 /// Why a request or the coordinator's start-up failed.
@@ -14,6 +15,9 @@ pub enum ServiceError {
     /// The campaign cannot be served.
     #[error("{0}")]
     Campaign(String),
+    /// A database, worker or result of another solver version than the coordinator's.
+    #[error(transparent)]
+    SolverVersion(#[from] SolverVersionError),
     /// A worker id the coordinator does not know (for example after a restart).
     #[error("unknown worker {0}: register again")]
     UnknownWorker(u64),
@@ -44,7 +48,9 @@ impl From<ServiceError> for Status {
             }
             ServiceError::UnknownWorker(_) | ServiceError::NoSuchAsset(_) => Status::not_found(msg),
             ServiceError::InvalidArgument(_) => Status::invalid_argument(msg),
-            ServiceError::Campaign(_) => Status::failed_precondition(msg),
+            ServiceError::Campaign(_) | ServiceError::SolverVersion(_) => {
+                Status::failed_precondition(msg)
+            }
         }
     }
 }

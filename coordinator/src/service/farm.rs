@@ -13,6 +13,8 @@ use crate::store::{CriticalRow, CriticalValue, JobUpdate, Loaded, StateKind, Wri
 #[derive(Debug, Clone)]
 pub struct WorkerInfo {
     pub name: String,
+    /// The solver version it registered with (every result it reports must carry it).
+    pub solver_version: String,
     pub last_seen: Millis,
     /// The worker was told the campaign is complete.
     pub told_complete: bool,

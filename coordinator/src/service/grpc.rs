@@ -10,6 +10,7 @@ use wvbi_proto::tonic::{self, Request, Response, Status};
 use wvbi_proto::v1 as pb;
 
 use super::farm::WorkerInfo;
+use super::version::{check_result, check_worker};
 use super::{ServiceError, Shared};
 use crate::scheduler::{JobKey, JobState, ReportOutcome};
 use crate::store::{now_ms, Governing, ResultRow, StoredMax, WorkerRow, WorkerSeen, WriteSet};
@@ -44,7 +45,8 @@ fn governing(mode: u32) -> Governing {
 }
 
 impl Service {
-    /// Accepts or refuses one reported result; accepted ones are added to `w`.
+    /// Accepts or refuses one reported result; accepted ones are added to `w`. A result must carry
+    /// the solver version its worker registered with (which is the coordinator's).
     fn report_one(
         f: &mut super::Farm,
         worker_id: u64,
@@ -52,6 +54,11 @@ impl Service {
         w: &mut WriteSet,
     ) -> Result<bool, ()> {
         let k = f.key(x.job_id).ok_or(())?;
+        let registered = f.workers.get(&worker_id).map(|w| w.solver_version.as_str());
+        if let Err(e) = check_result(x.job_id, &x.solver_version, registered.unwrap_or_default()) {
+            tracing::warn!(worker = worker_id, "result rejected: {e}");
+            return Err(());
+        }
         let maxima = [
             max_of(&x.eta_o),
             max_of(&x.eta_s),
@@ -95,6 +102,10 @@ impl wvbi_proto::Coordinator for Service {
     ) -> Result<Response<pb::RegisterResponse>, Status> {
         let r = req.into_inner();
         let s = &self.shared;
+        if let Err(e) = check_worker(&r.solver_version, &s.solver_version) {
+            tracing::warn!(worker = %r.worker_name, host = %r.hostname, "worker refused: {e}");
+            return Err(ServiceError::from(e).into());
+        }
         let (id, lease_s, fut) = {
             let mut f = s.lock();
             let id = f.next_worker;
@@ -108,6 +119,7 @@ impl wvbi_proto::Coordinator for Service {
                 id,
                 WorkerInfo {
                     name: name.clone(),
+                    solver_version: r.solver_version.clone(),
                     last_seen: now_ms(),
                     told_complete: false,
                 },

@@ -10,13 +10,15 @@
 //!
 //! - `farm.rs`: the state behind the lock and its translation into store writes;
 //! - `grpc.rs`: the protocol handlers and the token check;
-//! - `error.rs`: the service's errors and their mapping to gRPC status codes.
+//! - `error.rs`: the service's errors and their mapping to gRPC status codes;
+//! - `version.rs`: the solver-version rule (which databases, workers and results a coordinator takes).
 //!
 //! [`Scheduler`]: crate::scheduler::Scheduler
 
 mod error;
 mod farm;
 mod grpc;
+pub mod version;
 
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
@@ -29,6 +31,7 @@ use wvbi_proto::tonic::{self, Status};
 pub use error::ServiceError;
 pub use farm::{Farm, WorkerInfo};
 pub use grpc::{Auth, Service};
+pub use version::{SolverChange, SolverVersionError};
 
 use crate::scheduler::{Millis, Policy};
 use crate::store::{self, now_ms, Applied, CampaignStore, CommitFuture, Loaded, WriteSet};
@@ -40,6 +43,8 @@ pub struct Shared {
     pub hash: String,
     pub bundle: String,
     pub campaign_name: String,
+    /// The solver version this coordinator serves: workers and results must carry it.
+    pub solver_version: String,
     /// Turns true when nothing is left to run.
     pub finished: watch::Sender<bool>,
     /// Turns to the error when the store failed: the coordinator must stop.
@@ -183,15 +188,35 @@ pub fn validate(src: &CampaignSources) -> Result<Campaign, ServiceError> {
     Ok(campaign)
 }
 
-/// Applies a validated campaign to a store and loads it.
+/// A store ready to serve.
+#[derive(Debug)]
+pub struct Prepared {
+    /// What applying the campaign did.
+    pub applied: Applied,
+    pub loaded: Loaded,
+    /// Stored results of another solver version, accepted by `accept_solver_change` (warn with it).
+    pub solver_change: Option<SolverChange>,
+}
+
+/// Checks the solver versions of the stored results against this build's
+/// ([`version::check_resume`]), then applies a validated campaign to the store and loads it. A refused
+/// solver change writes nothing.
 pub async fn prepare(
     store: &dyn CampaignStore,
     src: &CampaignSources,
     campaign: &Campaign,
-) -> Result<(Applied, Loaded), ServiceError> {
+    accept_solver_change: bool,
+) -> Result<Prepared, ServiceError> {
+    let stored = store.solver_versions().await?;
+    let solver_change =
+        version::check_resume(&stored, wvbi_core::SOLVER_VERSION, accept_solver_change)?;
     let applied = store.apply_campaign(src, campaign).await?;
     let loaded = store.load().await?;
-    Ok((applied, loaded))
+    Ok(Prepared {
+        applied,
+        loaded,
+        solver_change,
+    })
 }
 
 /// Builds and starts a coordinator.
@@ -201,6 +226,7 @@ pub struct CoordinatorBuilder {
     policy: Policy,
     token: String,
     tls: Option<Tls>,
+    solver_version: String,
 }
 
 impl CoordinatorBuilder {
@@ -212,7 +238,15 @@ impl CoordinatorBuilder {
             policy,
             token: String::new(),
             tls: None,
+            solver_version: wvbi_core::SOLVER_VERSION.to_string(),
         }
+    }
+
+    /// The solver version workers must register with (default: this build's
+    /// `wvbi_core::SOLVER_VERSION`; `wvbi bench farm` serves its no-op workers' version).
+    pub fn solver_version(mut self, v: impl Into<String>) -> Self {
+        self.solver_version = v.into();
+        self
     }
 
     /// The bearer token every call must carry.
@@ -235,6 +269,7 @@ impl CoordinatorBuilder {
             policy,
             token,
             tls,
+            solver_version,
         } = self;
         let hash = loaded.hash.clone();
         let bundle = loaded.sources.to_bundle();
@@ -255,6 +290,7 @@ impl CoordinatorBuilder {
             hash,
             bundle,
             campaign_name,
+            solver_version,
             finished: watch::channel(finished).0,
             broken: watch::channel(None).0,
         });

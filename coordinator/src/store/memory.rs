@@ -403,7 +403,21 @@ impl Tables {
             recent as f64 / 60.0,
             scenarios,
             workers,
+            self.solver_versions(),
         ))
+    }
+
+    fn solver_versions(&self) -> Vec<VersionCount> {
+        let mut n: BTreeMap<&str, u64> = BTreeMap::new();
+        for (r, _) in self.results.values() {
+            *n.entry(r.solver_version.as_str()).or_default() += 1;
+        }
+        n.into_iter()
+            .map(|(v, results)| VersionCount {
+                solver_version: v.to_string(),
+                results,
+            })
+            .collect()
     }
 }
 
@@ -518,13 +532,17 @@ impl CampaignStore for MemoryStore {
         })
     }
 
+    async fn solver_versions(&self) -> Result<Vec<VersionCount>, StoreError> {
+        Ok(self.lock().solver_versions())
+    }
+
     async fn results(&self, f: &Filter) -> Result<Vec<ResultRecord>, StoreError> {
         let t = self.lock();
         let mut out = Vec::new();
         for (id, (r, _)) in &t.results {
             let (_, chain, speed) = t.job(*id)?;
             let s = &t.scenarios[chain.scenario as usize];
-            if !f.matches(&s.row, chain.record) {
+            if !f.matches(&s.row, chain.record) || !f.matches_version(&r.solver_version) {
                 continue;
             }
             out.push(ResultRecord {
@@ -547,9 +565,17 @@ impl CampaignStore for MemoryStore {
 
     async fn critical_speeds(&self, f: &Filter) -> Result<Vec<CriticalRecord>, StoreError> {
         let t = self.lock();
+        // With a solver version: the chains with a result of another version are left out.
+        let mut mixed = HashSet::new();
+        for (id, (r, _)) in &t.results {
+            if !f.matches_version(&r.solver_version) {
+                mixed.insert(t.job(*id)?.0.chain_id as u64);
+            }
+        }
         let mut out: Vec<CriticalRecord> = t
             .critical
             .iter()
+            .filter(|(c, _)| !mixed.contains(*c))
             .filter_map(|(c, v)| {
                 let chain = &t.chains[(*c - 1) as usize];
                 let s = &t.scenarios[chain.scenario as usize];

@@ -94,6 +94,9 @@ pub trait CampaignStore: Send + Sync + 'static {
     /// Ladder chains, and how many of them have a decided V_c.
     async fn decided(&self) -> Result<Decided, StoreError>;
 
+    /// Stored results per solver version, ordered by version (empty: no result yet).
+    async fn solver_versions(&self) -> Result<Vec<VersionCount>, StoreError>;
+
     /// Stored results matching the filter, by scenario, record and speed.
     async fn results(&self, f: &Filter) -> Result<Vec<ResultRecord>, StoreError>;
 

@@ -7,7 +7,7 @@
 //! commits whatever has queued up in one transaction (group commit), so that many small reports cost one
 //! commit.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Duration;
@@ -422,6 +422,21 @@ impl CampaignStore for SqliteStore {
         })
     }
 
+    async fn solver_versions(&self) -> Result<Vec<VersionCount>, StoreError> {
+        let rows: Vec<(String, i64)> = sqlx::query_as(
+            "SELECT solver_version, count(*) FROM results GROUP BY solver_version ORDER BY solver_version",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows
+            .into_iter()
+            .map(|(solver_version, n)| VersionCount {
+                solver_version,
+                results: n as u64,
+            })
+            .collect())
+    }
+
     async fn results(&self, f: &Filter) -> Result<Vec<ResultRecord>, StoreError> {
         let sc = self.scenario_ids(f).await?;
         let rows = sqlx::query(
@@ -440,7 +455,7 @@ impl CampaignStore for SqliteStore {
                 continue;
             };
             let record = r.get::<i64, _>(2) as u64;
-            if f.record.is_some_and(|x| x != record) {
+            if f.record.is_some_and(|x| x != record) || !f.matches_version(r.get(23)) {
                 continue;
             }
             let governing = r
@@ -486,10 +501,26 @@ impl CampaignStore for SqliteStore {
         )
         .fetch_all(&self.pool)
         .await?;
+        // With a solver version: the chains with a result of another version are left out.
+        let mixed: HashSet<(i64, i64)> = match &f.solver_version {
+            None => HashSet::new(),
+            Some(v) => sqlx::query_as(
+                "SELECT DISTINCT c.scenario_id, c.record FROM results r JOIN jobs j ON j.id = r.job_id \
+                 JOIN chains c ON c.id = j.chain_id WHERE r.solver_version <> ?",
+            )
+            .bind(v)
+            .fetch_all(&self.pool)
+            .await?
+            .into_iter()
+            .collect(),
+        };
         Ok(rows
             .into_iter()
             .filter_map(|(s, record, kmh, m_s, censored, first)| {
                 let (_, key) = sc.get(&s)?;
+                if mixed.contains(&(s, record)) {
+                    return None;
+                }
                 let record = record as u64;
                 if f.record.is_some_and(|x| x != record) {
                     return None;

@@ -210,5 +210,8 @@ pub(super) async fn status(s: &SqliteStore, now: i64) -> Result<Status, StoreErr
             results: r.get::<i64, _>(6) as u64,
         })
         .collect();
-    Ok(Status::new(campaign, hash, jobs, rate, scenarios, workers))
+    let versions = s.solver_versions().await?;
+    Ok(Status::new(
+        campaign, hash, jobs, rate, scenarios, workers, versions,
+    ))
 }

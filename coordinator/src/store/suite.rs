@@ -342,6 +342,89 @@ pub(super) async fn filters_select(s: &dyn CampaignStore) {
     assert!(rs.iter().all(|r| r.scenario.beta_deg == 110.0));
 }
 
+/// Results are counted per solver version; a version filter selects results, and critical speeds of
+/// chains whose every result is of that version.
+pub(super) async fn counts_and_filters_solver_versions(s: &dyn CampaignStore) {
+    applied(s, 2).await;
+    assert_eq!(s.solver_versions().await.expect("versions"), []);
+    let of = |id: u64, v: &str| ResultRow {
+        solver_version: v.into(),
+        ..result(id, 0.5, 1)
+    };
+    let vc = |chain_id: u64| CriticalRow {
+        chain_id,
+        value: Some(CriticalValue {
+            m_s: 17.8816,
+            kmh: 64.37376,
+            censored: true,
+            first_accident_kmh: None,
+        }),
+    };
+    // Chain 1 (jobs 1-3) mixes two versions; chain 2 (jobs 4-6) is all of version 1.
+    s.commit(WriteSet {
+        jobs: (1..=6).map(|id| update(id, StateKind::Done)).collect(),
+        results: vec![
+            of(1, "0.9"),
+            of(2, "0.9"),
+            of(3, "1"),
+            of(4, "1"),
+            of(5, "1"),
+            of(6, "1"),
+        ],
+        critical: vec![vc(1), vc(2)],
+        workers: vec![worker(1)],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    let expected = vec![
+        VersionCount {
+            solver_version: "0.9".into(),
+            results: 2,
+        },
+        VersionCount {
+            solver_version: "1".into(),
+            results: 4,
+        },
+    ];
+    assert_eq!(s.solver_versions().await.expect("versions"), expected);
+    assert_eq!(
+        s.status(now_ms()).await.expect("status").solver_versions,
+        expected
+    );
+    let version = |v: &str| Filter {
+        solver_version: Some(v.into()),
+        ..Default::default()
+    };
+    let jobs = |rs: Vec<ResultRecord>| rs.iter().map(|r| r.job_id).collect::<Vec<_>>();
+    assert_eq!(jobs(s.results(&version("0.9")).await.expect("results")), [1, 2]);
+    assert_eq!(
+        jobs(s.results(&version("1")).await.expect("results")),
+        [3, 4, 5, 6]
+    );
+    assert!(s.results(&version("2")).await.expect("results").is_empty());
+    let with_lane = Filter {
+        lane: Some(1),
+        ..version("1")
+    };
+    assert_eq!(jobs(s.results(&with_lane).await.expect("results")), [3, 4, 5, 6]);
+    let records = |rs: Vec<CriticalRecord>| rs.iter().map(|r| r.record).collect::<Vec<_>>();
+    assert_eq!(
+        records(s.critical_speeds(&Filter::default()).await.expect("V_c")),
+        [0, 1]
+    );
+    assert_eq!(
+        records(s.critical_speeds(&version("1")).await.expect("V_c")),
+        [1],
+        "the mixed chain is left out"
+    );
+    assert!(s
+        .critical_speeds(&version("0.9"))
+        .await
+        .expect("V_c")
+        .is_empty());
+}
+
 /// Requests: recorded only when there is something to retry, listed until handled, then answered.
 pub(super) async fn requests_round_trip(s: &dyn CampaignStore) {
     applied(s, 2).await;
@@ -424,6 +507,7 @@ macro_rules! store_test_suite {
                 refuses_changes_and_writes_nothing,
                 writes_and_reads_back,
                 filters_select,
+                counts_and_filters_solver_versions,
                 requests_round_trip,
                 replays_a_job);
         }

@@ -265,7 +265,7 @@ pub struct RetryRequest {
     pub failed: u64,
 }
 
-/// Which scenarios and records a query covers (`None`: all).
+/// Which scenarios, records and solver versions a query covers (`None`: all).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Filter {
     pub beta: Option<f64>,
@@ -273,6 +273,9 @@ pub struct Filter {
     pub gust: Option<f64>,
     pub vehicle: Option<String>,
     pub record: Option<u64>,
+    /// Results of this solver version only; for critical speeds, the chains whose every stored
+    /// result is of this version.
+    pub solver_version: Option<String>,
 }
 
 impl Filter {
@@ -284,6 +287,18 @@ impl Filter {
             && self.vehicle.as_ref().is_none_or(|v| &s.vehicle == v)
             && self.record.is_none_or(|r| record == r)
     }
+
+    /// Whether a result of solver version `v` passes the filter.
+    pub fn matches_version(&self, v: &str) -> bool {
+        self.solver_version.as_deref().is_none_or(|x| x == v)
+    }
+}
+
+/// How many stored results one solver version computed.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub struct VersionCount {
+    pub solver_version: String,
+    pub results: u64,
 }
 
 /// The scenario fields every query row carries.
@@ -403,6 +418,8 @@ pub struct Status {
     pub eta_s: Option<f64>,
     pub scenarios: Vec<ScenarioStatus>,
     pub workers: Vec<WorkerStatus>,
+    /// Stored results per solver version, by version (more than one: the campaign mixes solvers).
+    pub solver_versions: Vec<VersionCount>,
 }
 
 impl Status {
@@ -414,6 +431,7 @@ impl Status {
         results_per_s_last_minute: f64,
         scenarios: Vec<ScenarioStatus>,
         workers: Vec<WorkerStatus>,
+        solver_versions: Vec<VersionCount>,
     ) -> Status {
         let open = jobs.open();
         Status {
@@ -426,6 +444,7 @@ impl Status {
                 .then(|| open as f64 / results_per_s_last_minute),
             scenarios,
             workers,
+            solver_versions,
         }
     }
 }
