@@ -43,7 +43,6 @@ pub fn load_sources(file: &Path) -> Result<(CampaignSources, wvbi_core::Campaign
 /// Says what applying the campaign did, and warns of an accepted solver change.
 pub fn describe(prepared: &Prepared, db: &Path) {
     if let Some(change) = &prepared.solver_change {
-        tracing::warn!("{}: {change}", db.display());
         eprintln!("warning: {}: {change}", db.display());
     }
     match &prepared.applied {

@@ -106,10 +106,10 @@ fn text(db: &Path, s: &Status) -> String {
         let v: Vec<String> = s
             .solver_versions
             .iter()
-            .map(|c| format!("{} ({} results)", c.solver_version, c.results))
+            .map(|c| format!("{}: {} results", c.solver_version, c.results))
             .collect();
         p!(
-            "  solver versions: {} (the campaign mixes solvers; see `wvbi results --solver-version`)",
+            "  solver versions: {} (the campaign mixes solvers; `wvbi results --solver-version V` selects one)",
             v.join(", ")
         );
     }
