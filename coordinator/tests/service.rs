@@ -548,8 +548,9 @@ async fn a_worker_of_another_solver_version_is_refused_and_stops() {
         assert_eq!(e.code(), Code::FailedPrecondition, "{e:?}");
         let shown = if theirs.is_empty() { "(none)" } else { theirs };
         assert!(
-            e.message()
-                .starts_with(&format!("worker solver version {shown}, coordinator {ours}: ")),
+            e.message().starts_with(&format!(
+                "worker solver version {shown}, coordinator {ours}: "
+            )),
             "{}",
             e.message()
         );
@@ -654,7 +655,11 @@ async fn resuming_results_of_another_solver_version_needs_consent_and_writes_not
         )) && msg.contains("--accept-solver-change"),
         "{msg}"
     );
-    assert_eq!(store.load().await.unwrap().chains.len(), 2, "nothing applied");
+    assert_eq!(
+        store.load().await.unwrap().chains.len(),
+        2,
+        "nothing applied"
+    );
     // With consent: applied, and the change is reported for the warning.
     let p = service::prepare(&store, &more, &more_campaign, true)
         .await

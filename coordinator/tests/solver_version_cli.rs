@@ -125,7 +125,14 @@ fn run_and_serve_refuse_another_solver_version_unless_accepted() {
     let serve = wvbi(
         dir,
         &[
-            "serve", c, "--db", "a.sqlite", "--listen", "127.0.0.1:0", "--token", "t",
+            "serve",
+            c,
+            "--db",
+            "a.sqlite",
+            "--listen",
+            "127.0.0.1:0",
+            "--token",
+            "t",
         ],
     );
     for out in [&run, &serve] {
@@ -150,7 +157,14 @@ fn run_and_serve_refuse_another_solver_version_unless_accepted() {
     // With the flag: a warning, the campaign continues, the new results carry this build's version.
     let out = wvbi(
         dir,
-        &["run", c, "--db", "a.sqlite", "--quiet", "--accept-solver-change"],
+        &[
+            "run",
+            c,
+            "--db",
+            "a.sqlite",
+            "--quiet",
+            "--accept-solver-change",
+        ],
     );
     ok(&out);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -166,12 +180,24 @@ fn run_and_serve_refuse_another_solver_version_unless_accepted() {
     let new = json(&wvbi(
         dir,
         &[
-            "results", "--db", "a.sqlite", "--json", "--solver-version", SOLVER_VERSION,
+            "results",
+            "--db",
+            "a.sqlite",
+            "--json",
+            "--solver-version",
+            SOLVER_VERSION,
         ],
     ));
     let old_rows = json(&wvbi(
         dir,
-        &["results", "--db", "a.sqlite", "--json", "--solver-version", "0.9"],
+        &[
+            "results",
+            "--db",
+            "a.sqlite",
+            "--json",
+            "--solver-version",
+            "0.9",
+        ],
     ));
     assert_eq!(old_rows.len() as i64, old);
     assert!(!new.is_empty());

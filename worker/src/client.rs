@@ -4,6 +4,8 @@
 //!
 //! Rules (the protocol is documented in `proto/wvbi.proto`):
 //! - a rejected token (`UNAUTHENTICATED`) ends the worker at once: it is never retried;
+//! - so does a refusal (`FAILED_PRECONDITION`, `INVALID_ARGUMENT`), for example of a worker whose solver
+//!   version is not the coordinator's (`worker solver version X, coordinator Y: …`);
 //! - `UNAVAILABLE` and other transport errors are retried with a backoff doubling from 100 ms to 5 s;
 //! - `NOT_FOUND` (the coordinator restarted and does not know the worker) makes it register again; the
 //!   results it is holding are reported under its new id (a result is accepted whoever computed it, as

@@ -7,7 +7,8 @@
 //! Exit status: 0 when the campaign is complete or after SIGTERM/SIGINT (jobs not started are handed
 //! back, running ones finish and are reported); 3 when the coordinator refuses the token; 4 when the
 //! coordinator stayed unreachable for `--give-up-after` seconds; 1 on any other error that retrying
-//! cannot fix. A coordinator that is down is retried with capped backoff.
+//! cannot fix (among them a coordinator of another solver version, which refuses the worker). A
+//! coordinator that is down is retried with capped backoff.
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -94,8 +94,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         .max(1);
     runtime()?.block_on(async move {
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
-        let prepared =
-            service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
+        let prepared = service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
         describe(&prepared, &db);
         let token = random_token();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
@@ -104,9 +103,9 @@ pub fn run(a: RunArgs) -> Result<()> {
             prepared.loaded,
             service::policy_of(&campaign),
         )
-            .token(token.clone())
-            .start(listener)
-            .await?;
+        .token(token.clone())
+        .start(listener)
+        .await?;
         let c0 = running.shared.counts();
         if c0.open() == 0 {
             running.stop().await?;

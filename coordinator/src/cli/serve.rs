@@ -82,8 +82,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             .unwrap_or_else(|| default_db(&campaign.spec.name));
     runtime()?.block_on(async move {
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
-        let prepared =
-            service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
+        let prepared = service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
         describe(&prepared, &db);
         let policy = service::policy_of(&campaign);
         let (token, generated) = serve_token(a.token.as_deref(), a.token_file.as_deref(), &db)?;

@@ -86,7 +86,11 @@ fn counts(stored: &[VersionCount]) -> String {
                 (0, _) => "results of ",
                 _ => "of ",
             };
-            format!("{} {noun}solver version {}", c.results, shown(&c.solver_version))
+            format!(
+                "{} {noun}solver version {}",
+                c.results,
+                shown(&c.solver_version)
+            )
         })
         .collect();
     match parts.split_last() {

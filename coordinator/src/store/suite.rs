@@ -397,7 +397,10 @@ pub(super) async fn counts_and_filters_solver_versions(s: &dyn CampaignStore) {
         ..Default::default()
     };
     let jobs = |rs: Vec<ResultRecord>| rs.iter().map(|r| r.job_id).collect::<Vec<_>>();
-    assert_eq!(jobs(s.results(&version("0.9")).await.expect("results")), [1, 2]);
+    assert_eq!(
+        jobs(s.results(&version("0.9")).await.expect("results")),
+        [1, 2]
+    );
     assert_eq!(
         jobs(s.results(&version("1")).await.expect("results")),
         [3, 4, 5, 6]
@@ -407,7 +410,10 @@ pub(super) async fn counts_and_filters_solver_versions(s: &dyn CampaignStore) {
         lane: Some(1),
         ..version("1")
     };
-    assert_eq!(jobs(s.results(&with_lane).await.expect("results")), [3, 4, 5, 6]);
+    assert_eq!(
+        jobs(s.results(&with_lane).await.expect("results")),
+        [3, 4, 5, 6]
+    );
     let records = |rs: Vec<CriticalRecord>| rs.iter().map(|r| r.record).collect::<Vec<_>>();
     assert_eq!(
         records(s.critical_speeds(&Filter::default()).await.expect("V_c")),
