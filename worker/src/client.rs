@@ -4,6 +4,8 @@
 //!
 //! Rules (the protocol is documented in `proto/wvbi.proto`):
 //! - a rejected token (`UNAUTHENTICATED`) ends the worker at once: it is never retried;
+//! - so does a refusal (`FAILED_PRECONDITION`, `INVALID_ARGUMENT`), for example of a worker whose solver
+//!   version is not the coordinator's (`worker solver version X, coordinator Y: …`);
 //! - `UNAVAILABLE` and other transport errors are retried with a backoff doubling from 100 ms to 5 s;
 //! - `NOT_FOUND` (the coordinator restarted and does not know the worker) makes it register again; the
 //!   results it is holding are reported under its new id (a result is accepted whoever computed it, as
@@ -32,6 +34,18 @@ pub enum Mode {
     /// Answers every job at once with a fixed safe result, without running anything. It exists only for
     /// `wvbi bench farm`, which measures the coordinator; such results must never be mixed with real ones.
     BenchNoOp,
+}
+
+impl Mode {
+    /// The solver version the worker registers with and its results carry: `wvbi_core::SOLVER_VERSION`,
+    /// or in the no-op mode that version with the suffix `+bench-noop`, which only the coordinator of
+    /// `wvbi bench farm` accepts (so that no-op results never reach a real campaign).
+    pub fn solver_version(self) -> String {
+        match self {
+            Mode::Solver => wvbi_core::SOLVER_VERSION.to_string(),
+            Mode::BenchNoOp => format!("{}+bench-noop", wvbi_core::SOLVER_VERSION),
+        }
+    }
 }
 
 /// Worker settings.
@@ -284,7 +298,7 @@ pub fn to_pb_result(job: &pb::Job, r: &JobResult, wall_ms: u64) -> pb::JobResult
             Some(AccidentMode::Yawing) => 2,
         },
         wall_time_ms: wall_ms,
-        solver_version: wvbi_core::SOLVER_VERSION.into(),
+        solver_version: Mode::Solver.solver_version(),
         steps: r.steps as u64,
     }
 }
@@ -304,7 +318,7 @@ fn noop_result(job: &pb::Job) -> pb::JobResult {
         eta_g: m,
         governing_mode: 0,
         wall_time_ms: 0,
-        solver_version: format!("{}+bench-noop", wvbi_core::SOLVER_VERSION),
+        solver_version: Mode::BenchNoOp.solver_version(),
         steps: 0,
     }
 }
@@ -384,7 +398,7 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                 hostname: hostname(),
                 threads: threads as u32,
                 cache_mb: cfg.cache_mb,
-                solver_version: wvbi_core::SOLVER_VERSION.into(),
+                solver_version: cfg.mode.solver_version(),
                 cpu_features: cpu_features(),
             }))
             .await;
