@@ -45,23 +45,33 @@ fn req<T>(msg: T, token: &str) -> Request<T> {
     r
 }
 
+/// A result whose deck reading (the one the test campaign assesses) is `eta_g`; over the whole
+/// crossing it is 1 higher, as if a gust hit the vehicle in the run-out.
 fn result(job: &pb::Job, eta_g: f64) -> pb::JobResult {
-    let m = Some(pb::Maximum {
-        value: eta_g,
-        time_s: 1.5,
-        x_m: 100.0,
-    });
+    let m = |value: f64, x_m: f64| {
+        Some(pb::Maximum {
+            value,
+            time_s: 1.5,
+            x_m,
+        })
+    };
+    let (d, c) = (m(eta_g, 100.0), m(eta_g + 1.0, 1300.0));
     pb::JobResult {
         job_id: job.job_id,
         attempt: job.attempt,
-        eta_o: m,
-        eta_s: m,
-        eta_y: m,
-        eta_g: m,
+        eta_o: c,
+        eta_s: c,
+        eta_y: c,
+        eta_g: c,
         governing_mode: 2,
         wall_time_ms: 5,
         solver_version: "test".into(),
         steps: 10,
+        deck_eta_o: d,
+        deck_eta_s: d,
+        deck_eta_y: d,
+        deck_eta_g: d,
+        deck_governing_mode: 1,
     }
 }
 
@@ -193,8 +203,11 @@ async fn protocol_rules_failures_and_restart() {
     });
     let mut unknown = result(b, 0.1);
     unknown.job_id = 9999;
-    let r = report(&mut c, w1, vec![bad, unknown], vec![]).await;
-    assert_eq!(r.rejected_job_ids, vec![b.job_id, 9999]);
+    // A result without the deck reading comes from an older worker.
+    let mut no_deck = result(b, 0.1);
+    no_deck.deck_eta_g = None;
+    let r = report(&mut c, w1, vec![bad, unknown, no_deck], vec![]).await;
+    assert_eq!(r.rejected_job_ids, vec![b.job_id, 9999, b.job_id]);
 
     // A non-retryable failure parks the job with its error.
     let r = report(
@@ -211,7 +224,8 @@ async fn protocol_rules_failures_and_restart() {
     .await;
     assert_eq!(r.accepted, 1);
 
-    // The safe result released the next rung of a's ladder.
+    // The safe result released the next rung of a's ladder: safe over the deck, which the campaign
+    // assesses, though not over the whole crossing.
     let next = lease(&mut c, w1, 10).await;
     assert_eq!(next.len(), 1);
     assert!(next[0].speed_kmh > 40.0 && next[0].record == a.record);
@@ -362,16 +376,21 @@ async fn protocol_rules_failures_and_restart() {
         .await
         .unwrap();
     assert_eq!(n, 2);
-    let row =
-        sqlx::query("SELECT eta_g, eta_g_t_s, governing, worker_id FROM results WHERE job_id = ?")
-            .bind(a.job_id as i64)
-            .fetch_one(pool)
-            .await
-            .unwrap();
-    assert_eq!(row.get::<f64, _>(0), 0.4);
+    let row = sqlx::query(
+        "SELECT eta_g, eta_g_t_s, governing, worker_id, deck_eta_g, deck_eta_g_x_m, deck_governing \
+         FROM results WHERE job_id = ?",
+    )
+    .bind(a.job_id as i64)
+    .fetch_one(pool)
+    .await
+    .unwrap();
+    assert_eq!(row.get::<f64, _>(0), 1.4);
     assert_eq!(row.get::<f64, _>(1), 1.5);
     assert_eq!(row.get::<String, _>(2), "yawing");
     assert_eq!(row.get::<i64, _>(3), w1 as i64);
+    assert_eq!(row.get::<f64, _>(4), 0.4);
+    assert_eq!(row.get::<f64, _>(5), 100.0);
+    assert_eq!(row.get::<String, _>(6), "side_slip");
     let leased: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'leased'")
         .fetch_one(pool)
         .await
@@ -384,6 +403,13 @@ async fn protocol_rules_failures_and_restart() {
     assert!(w3 > w2, "worker ids are never reused");
     let jobs = lease(&mut c, w3, 10).await;
     assert!(jobs.iter().any(|j| j.job_id == b.job_id));
+    // The restored ladders follow the deck reading too: a's 30 mph result (0.9 over the deck, 1.9
+    // over the crossing) was safe, so its 40 mph rung is open.
+    assert!(
+        jobs.iter()
+            .any(|j| j.record == a.record && j.speed_kmh > 60.0),
+        "{jobs:?}"
+    );
     running.stop().await.unwrap();
 
     // A database whose applied migration differs from this build's is refused.

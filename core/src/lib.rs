@@ -27,7 +27,8 @@ pub use config::{Bridge, Campaign, CampaignSources};
 /// every change that can move a result's bits (an equation, a default, an integration detail), and
 /// only by those, so that results of two solvers are never silently mixed in one campaign
 /// (docs/solver.md, "Solver version"). History: "0.1.0" (the crate version, used before the
-/// constant existed); "1" (the same physics, renamed).
-pub const SOLVER_VERSION: &str = "1";
+/// constant existed); "1" (the same physics, renamed); "2" (the accident ratios are assessed over
+/// the deck by default, `solver.assess`, and every result also carries the deck reading).
+pub const SOLVER_VERSION: &str = "2";
 pub use error::{ConfigError, InputError};
 pub use modal::{EigenError, ModalError, ModelError};

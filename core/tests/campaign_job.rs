@@ -122,7 +122,7 @@ fn paper_case_runs_and_wind_drives_the_ratios() {
     assert_eq!(c.vehicles.len(), 2);
     let mut h = History::default();
     let r = run(&c, 110.0, 4, 28.16, 50.0, 0, Some(&mut h));
-    let eg = r.eta_g.unwrap();
+    let eg = r.deck.eta_g.unwrap();
     assert!(eg.value.is_finite() && eg.value > 0.1, "η_G {eg:?}");
     // 50 mph over 250 + 1287 + 50 m.
     assert_eq!(
@@ -130,7 +130,7 @@ fn paper_case_runs_and_wind_drives_the_ratios() {
         ((1587.0 / (50.0 * 0.447_04)) / 0.01f64).floor() as usize + 1
     );
     // The side force grows from zero on the approach ramp and the maximum happens on the deck.
-    let es = r.eta_s.unwrap();
+    let es = r.deck.eta_s.unwrap();
     assert!(
         es.x_m > 0.0 && es.x_m < 1287.0,
         "η_s maximum at x = {}",
@@ -144,7 +144,11 @@ fn paper_case_runs_and_wind_drives_the_ratios() {
     );
     // Stronger wind, larger ratios (same record).
     let strong = run(&c, 110.0, 4, 39.27, 50.0, 0, None);
-    assert!(strong.eta_g.unwrap().value > eg.value);
+    assert!(strong.deck.eta_g.unwrap().value > eg.value);
+    // The deck reading never exceeds the whole crossing's.
+    for (d, w) in r.deck.etas().iter().zip(r.crossing.etas()) {
+        assert!(d.unwrap().value <= w.unwrap().value);
+    }
     // Deterministic.
     let again = run(&c, 110.0, 4, 28.16, 50.0, 0, None);
     assert_eq!(again, r);
@@ -156,7 +160,7 @@ fn westbound_lane_and_symmetric_case_run() {
     // β = 70° in Lane 1 (westbound, mirrored record of 110°) and β = 90° in Lane 1.
     for (beta, lane) in [(70.0, 1), (90.0, 1), (90.0, 4)] {
         let r = run(&c, beta, lane, 28.16, 40.0, 1, None);
-        let e = r.eta_g.unwrap();
+        let e = r.deck.eta_g.unwrap();
         assert!(
             e.value.is_finite() && e.value > 0.05,
             "β {beta} lane {lane}: {e:?}"
@@ -187,10 +191,10 @@ fn halving_dt_changes_eta_by_less_than_one_percent() {
     let a = run(&c, 110.0, 4, 34.13, 50.0, 2, None);
     let b = run(&fine, 110.0, 4, 34.13, 50.0, 2, None);
     for (x, y, n) in [
-        (a.eta_o, b.eta_o, "η_o"),
-        (a.eta_s, b.eta_s, "η_s"),
-        (a.eta_y, b.eta_y, "η_y"),
-        (a.eta_g, b.eta_g, "η_G"),
+        (a.deck.eta_o, b.deck.eta_o, "η_o"),
+        (a.deck.eta_s, b.deck.eta_s, "η_s"),
+        (a.deck.eta_y, b.deck.eta_y, "η_y"),
+        (a.deck.eta_g, b.deck.eta_g, "η_G"),
     ] {
         let (x, y) = (x.unwrap().value, y.unwrap().value);
         eprintln!(

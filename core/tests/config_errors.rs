@@ -56,6 +56,21 @@ fn lease_order_is_optional_and_a_wrong_one_lists_the_values() {
 }
 
 #[test]
+fn assess_defaults_to_the_deck_and_a_wrong_one_names_the_key_and_values() {
+    use wvbi_core::solver::AssessWindow;
+    let c = campaign(HEAD).expect("a campaign without the key");
+    assert_eq!(c.spec.solver.assess, AssessWindow::Deck);
+    let c = campaign(&format!("{HEAD}[solver]\nassess = \"crossing\"\n")).expect("crossing");
+    assert_eq!(c.spec.solver.assess, AssessWindow::Crossing);
+    let e = err_text(campaign(&format!("{HEAD}[solver]\nassess = \"bridge\"\n")));
+    assert!(e.starts_with("bad.toml:"), "{e}");
+    assert!(
+        e.contains("assess") && e.contains("`deck`") && e.contains("`crossing`"),
+        "{e}"
+    );
+}
+
+#[test]
 fn out_of_range_values_name_key_and_range() {
     let e = err_text(campaign(&format!("{HEAD}[wind]\nf_max_hz = 80.0\n")));
     assert!(e.contains("wind.f_max_hz") && e.contains("allowed"), "{e}");

@@ -29,7 +29,7 @@ fn run(c: &Campaign, modal: &ModalModel) -> JobResult {
 }
 
 fn etas(r: &JobResult) -> [f64; 4] {
-    [r.eta_o, r.eta_s, r.eta_y, r.eta_g].map(|m| m.unwrap().value)
+    r.deck.etas().map(|m| m.unwrap().value)
 }
 
 #[test]

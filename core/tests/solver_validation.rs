@@ -351,7 +351,7 @@ fn thirteen_dof_crossing_symmetry_and_settled_side_force() {
         f1.iter().any(|f| (f - 19.62e3).abs() > 100.0),
         "the bump and the bridge must excite the vehicle"
     );
-    assert!(r.eta_o.unwrap().value.abs() < 1e-9);
+    assert!(r.crossing.eta_o.unwrap().value.abs() < 1e-9);
     // A steady side force on a flat road settles at the static load transfer.
     crossing.road = Road::Flat;
     // The sway–roll motion is lightly damped (it rings for tens of seconds): settle for 70 s.
@@ -362,9 +362,10 @@ fn thirteen_dof_crossing_symmetry_and_settled_side_force() {
     let expect = (fs * 1.0 / 1.1) / (7500.0 * 9.81);
     // The force is applied suddenly at t = 0: the maximum includes the dynamic overshoot, bounded by 2×.
     assert!(
-        r.eta_o.unwrap().value > expect * 0.99 && r.eta_o.unwrap().value < 2.0 * expect,
+        r.crossing.eta_o.unwrap().value > expect * 0.99
+            && r.crossing.eta_o.unwrap().value < 2.0 * expect,
         "η_o {} vs static {expect}",
-        r.eta_o.unwrap().value
+        r.crossing.eta_o.unwrap().value
     );
     let mut h = History::default();
     simulate(&crossing, &SteadySide(fs), Some(&mut h)).expect("simulate");
@@ -416,15 +417,15 @@ fn halving_the_step_barely_changes_the_response() {
     let (a, b) = (run(0.01), run(0.005));
     eprintln!(
         "Δt 0.01 vs 0.005: η_o {} / {}, η_y {} / {}",
-        a.eta_o.unwrap().value,
-        b.eta_o.unwrap().value,
-        a.eta_y.unwrap().value,
-        b.eta_y.unwrap().value
+        a.crossing.eta_o.unwrap().value,
+        b.crossing.eta_o.unwrap().value,
+        a.crossing.eta_y.unwrap().value,
+        b.crossing.eta_y.unwrap().value
     );
     for (x, y, name) in [
-        (a.eta_o, b.eta_o, "η_o"),
-        (a.eta_y, b.eta_y, "η_y"),
-        (a.eta_g, b.eta_g, "η_G"),
+        (a.crossing.eta_o, b.crossing.eta_o, "η_o"),
+        (a.crossing.eta_y, b.crossing.eta_y, "η_y"),
+        (a.crossing.eta_g, b.crossing.eta_g, "η_G"),
     ] {
         let (x, y) = (x.unwrap(), y.unwrap());
         assert!(

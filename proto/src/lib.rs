@@ -153,6 +153,11 @@ mod tests {
                 wall_time_ms: 5_300,
                 solver_version: "0.1.0".into(),
                 steps: 120_000,
+                deck_eta_o: Some(max(0.79)),
+                deck_eta_s: Some(max(0.42)),
+                deck_eta_y: Some(max(0.11)),
+                deck_eta_g: Some(max(0.79)),
+                deck_governing_mode: 0,
             }],
             failures: vec![JobFailure {
                 job_id: 43,

@@ -1,7 +1,8 @@
 //! Results pinned bit for bit: reshapings of the code must reproduce them exactly; a physics change
 //! regenerates them in the same commit and says why (docs/contributing.md).
 //!
-//! `tests/fixtures/` holds, from the build before the restructure:
+//! `tests/fixtures/` holds, from solver version "2" (the accident ratios assessed over the deck by
+//! default; regenerated with the same commands when a physics change moves them):
 //! - `quick-results.csv`, `quick-vc.csv`: `wvbi run examples/quick.toml` then `wvbi results --csv` and
 //!   `wvbi results --vc --csv`;
 //! - `paper-summary.json`: `wvbi simulate --campaign examples/paper.toml --beta 110 --lane 4 --gust 28.16

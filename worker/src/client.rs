@@ -269,23 +269,34 @@ fn pb_max(m: Option<wvbi_core::solver::Maximum>) -> Option<pb::Maximum> {
     })
 }
 
-/// A solver result as the protocol carries it.
+fn pb_mode(m: Option<AccidentMode>) -> u32 {
+    match m {
+        Some(AccidentMode::Overturning) | None => 0,
+        Some(AccidentMode::SideSlip) => 1,
+        Some(AccidentMode::Yawing) => 2,
+    }
+}
+
+/// A solver result as the protocol carries it: the whole crossing's maxima in fields 3–7, the
+/// deck's in 11–15.
 pub fn to_pb_result(job: &pb::Job, r: &JobResult, wall_ms: u64) -> pb::JobResult {
+    let (c, d) = (&r.crossing, &r.deck);
     pb::JobResult {
         job_id: job.job_id,
         attempt: job.attempt,
-        eta_o: pb_max(r.eta_o),
-        eta_s: pb_max(r.eta_s),
-        eta_y: pb_max(r.eta_y),
-        eta_g: pb_max(r.eta_g),
-        governing_mode: match r.governing {
-            Some(AccidentMode::Overturning) | None => 0,
-            Some(AccidentMode::SideSlip) => 1,
-            Some(AccidentMode::Yawing) => 2,
-        },
+        eta_o: pb_max(c.eta_o),
+        eta_s: pb_max(c.eta_s),
+        eta_y: pb_max(c.eta_y),
+        eta_g: pb_max(c.eta_g),
+        governing_mode: pb_mode(c.governing),
         wall_time_ms: wall_ms,
         solver_version: wvbi_core::SOLVER_VERSION.into(),
         steps: r.steps as u64,
+        deck_eta_o: pb_max(d.eta_o),
+        deck_eta_s: pb_max(d.eta_s),
+        deck_eta_y: pb_max(d.eta_y),
+        deck_eta_g: pb_max(d.eta_g),
+        deck_governing_mode: pb_mode(d.governing),
     }
 }
 
@@ -306,6 +317,11 @@ fn noop_result(job: &pb::Job) -> pb::JobResult {
         wall_time_ms: 0,
         solver_version: format!("{}+bench-noop", wvbi_core::SOLVER_VERSION),
         steps: 0,
+        deck_eta_o: m,
+        deck_eta_s: m,
+        deck_eta_y: m,
+        deck_eta_g: m,
+        deck_governing_mode: 0,
     }
 }
 

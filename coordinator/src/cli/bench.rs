@@ -192,7 +192,10 @@ pub fn simulate(c: &Campaign, repeats: usize, json_out: bool) -> Result<()> {
             out.insert(format!("steps_{}mph", mph as u32), r.steps.into());
             out.insert(
                 format!("eta_g_{}mph", mph as u32),
-                r.eta_g.map_or(f64::NAN, |m| m.value).into(),
+                r.assessed(c.spec.solver.assess)
+                    .eta_g
+                    .map_or(f64::NAN, |m| m.value)
+                    .into(),
             );
             if mph == 50.0 {
                 out.insert("steps_per_s".into(), (r.steps as f64 / (ms / 1e3)).into());

@@ -4,13 +4,20 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use wvbi_coordinator::store::{
-    CampaignStore, CriticalRecord, FailedJob, Filter, ResultRecord, ScenarioKey, StoredMax,
+    CampaignStore, CriticalRecord, FailedJob, Filter, Governing, ResultRecord, ScenarioKey,
+    StoredMax,
 };
+use wvbi_core::solver::AssessWindow;
 
 use super::db::{find_db, open, runtime};
 use super::output::{emit, Cell, Format};
 
 /// Stored results: η maxima per job, or with --vc the critical speed V_c per record.
+///
+/// `eta_*` and `governing` are the reading the campaign assesses (`solver.assess`, named in the
+/// `assess` column), the one V_c follows; CSV and JSON add both readings in full (`deck_*`: front
+/// axle on the deck to rear axle off it; `crossing_*`: approach and run-out included), the table
+/// their η_G.
 #[derive(clap::Args)]
 pub struct ResultsArgs {
     /// The campaign database (default: the only *.wvbi.sqlite in the current directory).
@@ -56,7 +63,8 @@ pub struct FailedArgs {
     pub json: bool,
 }
 
-const RESULT_COLUMNS: [&str; 29] = [
+/// The columns of a result row: the assessed reading where they always were, then both readings.
+const RESULT_COLUMNS: [&str; 56] = [
     "job_id",
     "beta_deg",
     "lane",
@@ -86,6 +94,56 @@ const RESULT_COLUMNS: [&str; 29] = [
     "solver_version",
     "wind_seed",
     "road_seed",
+    "assess",
+    "deck_eta_o",
+    "deck_eta_o_t_s",
+    "deck_eta_o_x_m",
+    "deck_eta_s",
+    "deck_eta_s_t_s",
+    "deck_eta_s_x_m",
+    "deck_eta_y",
+    "deck_eta_y_t_s",
+    "deck_eta_y_x_m",
+    "deck_eta_g",
+    "deck_eta_g_t_s",
+    "deck_eta_g_x_m",
+    "deck_governing",
+    "crossing_eta_o",
+    "crossing_eta_o_t_s",
+    "crossing_eta_o_x_m",
+    "crossing_eta_s",
+    "crossing_eta_s_t_s",
+    "crossing_eta_s_x_m",
+    "crossing_eta_y",
+    "crossing_eta_y_t_s",
+    "crossing_eta_y_x_m",
+    "crossing_eta_g",
+    "crossing_eta_g_t_s",
+    "crossing_eta_g_x_m",
+    "crossing_governing",
+];
+
+/// The columns the text table shows (the rest are in CSV and JSON).
+const RESULT_TABLE_COLUMNS: [&str; 19] = [
+    "job_id",
+    "beta_deg",
+    "lane",
+    "u3s_m_s",
+    "vehicle",
+    "record",
+    "speed",
+    "speed_unit",
+    "eta_o",
+    "eta_s",
+    "eta_y",
+    "eta_g",
+    "eta_g_x_m",
+    "governing",
+    "assess",
+    "deck_eta_g",
+    "crossing_eta_g",
+    "steps",
+    "solver_version",
 ];
 
 const VC_COLUMNS: [&str; 10] = [
@@ -131,7 +189,17 @@ fn max_cells(m: &Option<StoredMax>) -> [Cell; 3] {
     ]
 }
 
-fn result_row(r: &ResultRecord) -> Vec<Cell> {
+fn mode_cell(g: Option<Governing>) -> Cell {
+    g.map_or(Cell::Null, |g| Cell::Text(g.as_str().into()))
+}
+
+fn reading_cells(eta: &[Option<StoredMax>; 4], governing: Option<Governing>) -> Vec<Cell> {
+    let mut cells: Vec<Cell> = eta.iter().flat_map(max_cells).collect();
+    cells.push(mode_cell(governing));
+    cells
+}
+
+fn result_row(r: &ResultRecord, assess: AssessWindow) -> Vec<Cell> {
     let x = &r.result;
     let mut row = vec![Cell::Int(r.job_id as i64)];
     row.extend(scenario_cells(&r.scenario));
@@ -141,12 +209,9 @@ fn result_row(r: &ResultRecord) -> Vec<Cell> {
         Cell::Text(r.speed_unit.clone()),
         Cell::Float(r.speed_kmh),
     ]);
-    for m in &x.eta {
-        row.extend(max_cells(m));
-    }
+    let (eta, governing) = x.assessed(assess);
+    row.extend(reading_cells(eta, governing));
     row.extend([
-        x.governing
-            .map_or(Cell::Null, |g| Cell::Text(g.as_str().into())),
         Cell::Int(x.steps as i64),
         Cell::Int(x.attempt as i64),
         Cell::Int(x.worker_id as i64),
@@ -154,8 +219,36 @@ fn result_row(r: &ResultRecord) -> Vec<Cell> {
         Cell::Text(x.solver_version.clone()),
         Cell::UInt(x.wind_seed),
         Cell::UInt(x.road_seed),
+        Cell::Text(assess.as_str().into()),
     ]);
+    row.extend(reading_cells(&x.deck_eta, x.deck_governing));
+    row.extend(reading_cells(&x.eta, x.governing));
     row
+}
+
+/// The `names` columns of `columns` and `rows`.
+fn select(
+    columns: &[&'static str],
+    rows: Vec<Vec<Cell>>,
+    names: &[&'static str],
+) -> (Vec<&'static str>, Vec<Vec<Cell>>) {
+    let at: Vec<usize> = names
+        .iter()
+        .filter_map(|n| columns.iter().position(|c| c == n))
+        .collect();
+    let rows = rows
+        .into_iter()
+        .map(|r| at.iter().map(|&i| r[i].clone()).collect())
+        .collect();
+    (at.iter().map(|&i| columns[i]).collect(), rows)
+}
+
+/// The window the campaign in `store` assesses (the default when it holds none yet).
+async fn assess_of(store: &dyn CampaignStore) -> Result<AssessWindow> {
+    Ok(match store.latest_spec().await? {
+        Some((_, sources)) => sources.build()?.spec.solver.assess,
+        None => AssessWindow::default(),
+    })
 }
 
 fn vc_row(r: &CriticalRecord) -> Vec<Cell> {
@@ -206,13 +299,19 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 .collect();
             emit(&VC_COLUMNS, &rows, format);
         } else {
+            let assess = assess_of(&store).await?;
             let rows: Vec<Vec<Cell>> = store
                 .results(&filter)
                 .await?
                 .iter()
-                .map(result_row)
+                .map(|r| result_row(r, assess))
                 .collect();
-            emit(&RESULT_COLUMNS, &rows, format);
+            if format == Format::Table {
+                let (columns, rows) = select(&RESULT_COLUMNS, rows, &RESULT_TABLE_COLUMNS);
+                emit(&columns, &rows, format);
+            } else {
+                emit(&RESULT_COLUMNS, &rows, format);
+            }
         }
         store.close().await;
         Ok(())

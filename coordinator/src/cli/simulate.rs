@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use wvbi_core::road::RoadTable;
-use wvbi_core::solver::{simulate, Crossing, History, NoForcing, Road, SolverSettings};
+use wvbi_core::solver::{
+    simulate, AssessWindow, Crossing, History, NoForcing, Road, SolverSettings,
+};
 use wvbi_core::vehicle::VehicleFile;
 
 use super::bridge::load_modal;
@@ -111,14 +113,20 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
         wall
     );
     if let Some(p) = &a.summary {
-        write_json(p, &summary(&r, &h, wall))?;
+        write_json(p, &summary(&r, AssessWindow::Crossing, &h, wall))?;
     }
     Ok(())
 }
 
-/// The summary: accident-ratio maxima (when defined), the largest magnitude of every history column with
-/// its time and vehicle position, steps and wall time.
-pub fn summary(r: &wvbi_core::solver::JobResult, h: &History, wall_s: f64) -> serde_json::Value {
+/// The summary: accident-ratio maxima (when defined) of the reading `assess` at the top level, both
+/// readings under `deck` and `crossing`, the largest magnitude of every history column with its time
+/// and vehicle position, steps and wall time.
+pub fn summary(
+    r: &wvbi_core::solver::JobResult,
+    assess: AssessWindow,
+    h: &History,
+    wall_s: f64,
+) -> serde_json::Value {
     let (t, x) = (
         h.column("t").unwrap_or_default(),
         h.column("x_vehicle").unwrap_or_default(),
@@ -141,8 +149,10 @@ pub fn summary(r: &wvbi_core::solver::JobResult, h: &History, wall_s: f64) -> se
             );
         }
     }
+    let a = r.assessed(assess);
     serde_json::json!({
-        "eta_o": r.eta_o, "eta_s": r.eta_s, "eta_y": r.eta_y, "eta_g": r.eta_g, "governing": r.governing,
+        "eta_o": a.eta_o, "eta_s": a.eta_s, "eta_y": a.eta_y, "eta_g": a.eta_g, "governing": a.governing,
+        "assess": assess, "deck": r.deck, "crossing": r.crossing,
         "maxima": maxima, "steps": r.steps, "modes": r.modes, "dof": r.dof, "wall_time_s": wall_s,
     })
 }
@@ -235,10 +245,22 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
         "β = {}°, lane {}, U_3s = {} m/s (U_b = {:.2}, measured U_3s {:.2}), {}, {:.2} km/h, record {}: {} steps, {} modes",
         a.beta, a.lane, a.gust, inputs.u_b, inputs.wind.u3s_measured, a.vehicle, a.speed_mps * 3.6, a.record, r.steps, r.modes
     );
-    outln!("  eta_o {}", show(r.eta_o));
-    outln!("  eta_s {}", show(r.eta_s));
-    outln!("  eta_y {}", show(r.eta_y));
-    outln!("  eta_G {}  governed by {:?}", show(r.eta_g), r.governing);
+    let assess = c.spec.solver.assess;
+    let read = r.assessed(assess);
+    outln!("  assessed over the {} (solver.assess):", assess.as_str());
+    outln!("  eta_o {}", show(read.eta_o));
+    outln!("  eta_s {}", show(read.eta_s));
+    outln!("  eta_y {}", show(read.eta_y));
+    outln!(
+        "  eta_G {}  governed by {:?}",
+        show(read.eta_g),
+        read.governing
+    );
+    outln!(
+        "  eta_G over the deck {}, over the whole crossing {}",
+        show(r.deck.eta_g),
+        show(r.crossing.eta_g)
+    );
     outln!(
         "  modal model {:.2} s, inputs {:.2} s, simulation {:.3} s",
         t_modal,
@@ -246,7 +268,7 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
         wall
     );
     if let Some(p) = &a.summary {
-        let mut s = summary(&r, &h, wall);
+        let mut s = summary(&r, assess, &h, wall);
         s["record_seed"] = serde_json::json!(inputs.record_seed);
         s["road_seed"] = serde_json::json!(road.record_seed);
         s["u_3s_measured"] = serde_json::json!(inputs.wind.u3s_measured);
@@ -295,10 +317,20 @@ pub fn replay(
         write_history(out, &h)?;
         outln!("wrote {}", out.display());
     }
+    let assess = j
+        .sources
+        .build()
+        .map_err(anyhow::Error::msg)?
+        .spec
+        .solver
+        .assess;
     if let Some(p) = summary_json {
-        write_json(p, &summary(&r, &h, wall))?;
+        write_json(p, &summary(&r, assess, &h, wall))?;
     }
-    let got = [r.eta_o, r.eta_s, r.eta_y, r.eta_g].map(|m| m.map(|m| m.value));
+    let values = |m: [Option<wvbi_core::solver::Maximum>; 4]| m.map(|m| m.map(|m| m.value));
+    let got = values(r.crossing.etas());
+    let got_deck = values(r.deck.etas());
+    let got_g = values(r.assessed(assess).etas())[3];
     let sc = &wj.scenario;
     outln!(
         "job {job}: β = {}°, lane {}, U_3s = {} m/s, {}, record {}, {:.2} km/h: η_G = {}",
@@ -308,26 +340,31 @@ pub fn replay(
         sc.vehicle,
         wj.record,
         wj.speed_m_s * 3.6,
-        got[3].map_or("-".into(), |v| format!("{v:.6}"))
+        got_g.map_or("-".into(), |v| format!("{v:.6}"))
     );
-    match j.stored {
-        None => outln!("  the job has no stored result yet"),
-        Some(s) => {
+    match (j.stored, j.stored_deck) {
+        (Some(s), Some(d)) => {
             let stored = s.map(|m| m.map(|m| m.value));
+            let stored_deck = d.map(|m| m.map(|m| m.value));
             let same = stored
                 .iter()
-                .zip(&got)
+                .chain(&stored_deck)
+                .zip(got.iter().chain(&got_deck))
                 .all(|(a, b)| a.map(f64::to_bits) == b.map(f64::to_bits));
             if !same {
                 bail!(
-                    "job {job}: the replay DIFFERS from the stored result (stored η_G {:?}, now {:?}): \
-                     another build or CPU features?",
+                    "job {job}: the replay DIFFERS from the stored result (stored η_G {:?} over the \
+                     crossing and {:?} over the deck, now {:?} and {:?}): another build or CPU \
+                     features?",
                     stored[3],
-                    got[3]
+                    stored_deck[3],
+                    got[3],
+                    got_deck[3]
                 );
             }
             outln!("  identical to the stored result, bit for bit");
         }
+        _ => outln!("  the job has no stored result yet"),
     }
     Ok(())
 }

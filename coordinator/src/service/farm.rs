@@ -4,6 +4,7 @@
 use std::collections::{HashMap, HashSet};
 
 use wvbi_core::seeds::milli;
+use wvbi_core::solver::AssessWindow;
 use wvbi_proto::v1 as pb;
 
 use crate::scheduler::{CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
@@ -29,6 +30,8 @@ pub struct Farm {
     pub workers: HashMap<u64, WorkerInfo>,
     pub(super) next_worker: u64,
     pub policy: Policy,
+    /// Which reading of a result the ladders follow (the campaign's `solver.assess`).
+    pub assess: AssessWindow,
     /// Results accepted in this run.
     pub accepted: u64,
 }
@@ -52,8 +55,8 @@ fn restored_state(
 }
 
 impl Farm {
-    /// Builds the state from a loaded store.
-    pub fn new(loaded: Loaded, policy: Policy) -> Farm {
+    /// Builds the state from a loaded store; the ladders follow the `assess` reading of the results.
+    pub fn new(loaded: Loaded, policy: Policy, assess: AssessWindow) -> Farm {
         let mut group_of = HashMap::new();
         let wind_group: Vec<u32> = loaded
             .scenarios
@@ -79,7 +82,8 @@ impl Farm {
             .iter()
             .filter_map(|k| {
                 let (chain, rung) = *loaded.jobs.get(k.id as usize - 1)?;
-                let st = restored_state(k.status, k.attempts, k.last_error.as_deref(), k.eta_g);
+                let eta = k.assessed_eta_g(assess);
+                let st = restored_state(k.status, k.attempts, k.last_error.as_deref(), eta);
                 Some((JobKey { chain, speed: rung }, st))
             })
             .collect();
@@ -93,6 +97,7 @@ impl Farm {
             workers: Default::default(),
             next_worker,
             policy,
+            assess,
             accepted: 0,
         };
         farm.journal_only_differences();

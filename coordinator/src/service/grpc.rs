@@ -6,6 +6,7 @@ use std::collections::HashSet;
 use std::sync::Arc;
 
 use subtle::ConstantTimeEq;
+use wvbi_core::solver::AssessWindow;
 use wvbi_proto::tonic::{self, Request, Response, Status};
 use wvbi_proto::v1 as pb;
 
@@ -44,7 +45,9 @@ fn governing(mode: u32) -> Governing {
 }
 
 impl Service {
-    /// Accepts or refuses one reported result; accepted ones are added to `w`.
+    /// Accepts or refuses one reported result; accepted ones are added to `w`. The ladder follows
+    /// the reading the campaign assesses (`solver.assess`); a result with a whole-crossing η_G but
+    /// no deck one (from a worker older than the deck reading) is refused.
     fn report_one(
         f: &mut super::Farm,
         worker_id: u64,
@@ -52,25 +55,28 @@ impl Service {
         w: &mut WriteSet,
     ) -> Result<bool, ()> {
         let k = f.key(x.job_id).ok_or(())?;
-        let maxima = [
-            max_of(&x.eta_o),
-            max_of(&x.eta_s),
-            max_of(&x.eta_y),
-            max_of(&x.eta_g),
-        ];
-        if maxima.iter().any(|m| m.is_err()) || x.governing_mode > 2 {
+        let (eta, governing) = reading([&x.eta_o, &x.eta_s, &x.eta_y, &x.eta_g], x.governing_mode)?;
+        let (deck_eta, deck_governing) = reading(
+            [&x.deck_eta_o, &x.deck_eta_s, &x.deck_eta_y, &x.deck_eta_g],
+            x.deck_governing_mode,
+        )?;
+        if eta[3].is_some() && deck_eta[3].is_none() {
             return Err(());
         }
-        let eta: [Option<StoredMax>; 4] = maxima.map(|m| m.ok().flatten());
-        let eta_g = eta[3].map_or(0.0, |m| m.value);
-        match f.sched.complete(k, eta_g) {
+        let assessed = match f.assess {
+            AssessWindow::Deck => deck_eta[3],
+            AssessWindow::Crossing => eta[3],
+        };
+        match f.sched.complete(k, assessed.map_or(0.0, |m| m.value)) {
             ReportOutcome::Accepted => {
                 let ch = f.loaded.chains[k.chain as usize];
                 w.results.push(ResultRow {
                     job_id: x.job_id,
                     attempt: x.attempt,
                     eta,
-                    governing: eta[3].map(|_| governing(x.governing_mode)),
+                    governing,
+                    deck_eta,
+                    deck_governing,
                     steps: x.steps,
                     solver_version: x.solver_version.clone(),
                     worker_id,
@@ -84,6 +90,19 @@ impl Service {
             ReportOutcome::Unknown => Err(()),
         }
     }
+}
+
+/// One reading of a result: [η_o, η_s, η_y, η_G] and the mode of η_G.
+type Reading = ([Option<StoredMax>; 4], Option<Governing>);
+
+/// One reading of a reported result: `Err` when a number is not finite or the mode is unknown.
+fn reading(m: [&Option<pb::Maximum>; 4], mode: u32) -> Result<Reading, ()> {
+    if mode > 2 {
+        return Err(());
+    }
+    let [o, s, y, g] = m.map(max_of);
+    let eta = [o?, s?, y?, g?];
+    Ok((eta, eta[3].map(|_| governing(mode))))
 }
 
 #[tonic::async_trait]

@@ -238,12 +238,12 @@ impl CoordinatorBuilder {
         } = self;
         let hash = loaded.hash.clone();
         let bundle = loaded.sources.to_bundle();
-        let campaign_name = loaded
+        let campaign = loaded
             .sources
             .build()
-            .map(|c| c.spec.name)
-            .unwrap_or_default();
-        let mut farm = Farm::new(loaded, policy);
+            .map_err(|e| ServiceError::Campaign(e.to_string()))?;
+        let campaign_name = campaign.spec.name.clone();
+        let mut farm = Farm::new(loaded, policy, campaign.spec.solver.assess);
         // Persist what the restore changed (void leases of a previous run, re-derived rungs).
         let mut w = WriteSet::default();
         farm.drain(&mut w);

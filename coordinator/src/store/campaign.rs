@@ -402,4 +402,29 @@ mod tests {
             old.build().unwrap().spec.policy
         );
     }
+
+    #[test]
+    fn a_changed_assessment_window_is_refused() {
+        use wvbi_core::solver::AssessWindow;
+        let old = paper();
+        assert_eq!(old.build().unwrap().spec.solver.assess, AssessWindow::Deck);
+        let mut new = paper();
+        new.campaign_text =
+            new.campaign_text
+                .replacen("assess = \"deck\"", "assess = \"crossing\"", 1);
+        assert_eq!(
+            new.build().unwrap().spec.solver.assess,
+            AssessWindow::Crossing
+        );
+        let err = compare(&old, &new).unwrap_err().to_string();
+        assert!(
+            err.contains("solver.assess: \"deck\" → \"crossing\""),
+            "{err}"
+        );
+        // Stored without the key (the default), then named: refused like any other [solver] key.
+        let mut bare = paper();
+        bare.campaign_text = bare.campaign_text.replacen("assess = \"deck\"", "", 1);
+        let err = compare(&bare, &new).unwrap_err().to_string();
+        assert!(err.contains("solver.assess: added"), "{err}");
+    }
 }

@@ -311,6 +311,10 @@ impl Tables {
                         .results
                         .get(&id)
                         .and_then(|r| r.0.eta[3].map(|m| m.value)),
+                    deck_eta_g: self
+                        .results
+                        .get(&id)
+                        .and_then(|r| r.0.deck_eta[3].map(|m| m.value)),
                 }
             })
             .collect();
@@ -597,6 +601,7 @@ impl CampaignStore for MemoryStore {
             wind_seed: chain.wind_seed,
             road_seed: chain.road_seed,
             stored: t.results.get(&id).map(|r| r.0.eta),
+            stored_deck: t.results.get(&id).map(|r| r.0.deck_eta),
         })
     }
 

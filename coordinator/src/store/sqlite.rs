@@ -428,7 +428,10 @@ impl CampaignStore for SqliteStore {
             "SELECT j.id, c.scenario_id, c.record, sp.value, sp.unit, sp.kmh, \
              r.eta_o, r.eta_o_t_s, r.eta_o_x_m, r.eta_s, r.eta_s_t_s, r.eta_s_x_m, r.eta_y, r.eta_y_t_s, \
              r.eta_y_x_m, r.eta_g, r.eta_g_t_s, r.eta_g_x_m, r.governing, r.steps, r.attempt, r.worker_id, \
-             r.wall_time_ms, r.solver_version, r.wind_seed, r.road_seed \
+             r.wall_time_ms, r.solver_version, r.wind_seed, r.road_seed, \
+             r.deck_eta_o, r.deck_eta_o_t_s, r.deck_eta_o_x_m, r.deck_eta_s, r.deck_eta_s_t_s, \
+             r.deck_eta_s_x_m, r.deck_eta_y, r.deck_eta_y_t_s, r.deck_eta_y_x_m, r.deck_eta_g, \
+             r.deck_eta_g_t_s, r.deck_eta_g_x_m, r.deck_governing \
              FROM results r JOIN jobs j ON j.id = r.job_id JOIN chains c ON c.id = j.chain_id \
              JOIN speeds sp ON sp.id = j.speed_id ORDER BY c.scenario_id, c.record, sp.value",
         )
@@ -443,10 +446,12 @@ impl CampaignStore for SqliteStore {
             if f.record.is_some_and(|x| x != record) {
                 continue;
             }
-            let governing = r
-                .get::<Option<String>, _>(18)
-                .map(|g| Governing::parse(&g))
-                .transpose()?;
+            let mode = |i: usize| {
+                r.get::<Option<String>, _>(i)
+                    .map(|g| Governing::parse(&g))
+                    .transpose()
+            };
+            let (governing, deck_governing) = (mode(18)?, mode(38)?);
             let job_id = r.get::<i64, _>(0) as u64;
             out.push(ResultRecord {
                 job_id,
@@ -465,6 +470,13 @@ impl CampaignStore for SqliteStore {
                         stored_max(r, 15),
                     ],
                     governing,
+                    deck_eta: [
+                        stored_max(r, 26),
+                        stored_max(r, 29),
+                        stored_max(r, 32),
+                        stored_max(r, 35),
+                    ],
+                    deck_governing,
                     steps: r.get::<i64, _>(19) as u64,
                     solver_version: r.get(23),
                     worker_id: r.get::<i64, _>(21) as u64,
@@ -541,7 +553,10 @@ impl CampaignStore for SqliteStore {
             "SELECT s.beta_deg, s.lane, s.u3s_m_s, s.vehicle, s.wind_group_mdeg, s.mirrored, s.track_mm, \
              c.record, sp.m_s, c.wind_seed, c.road_seed, r.job_id, \
              r.eta_o, r.eta_o_t_s, r.eta_o_x_m, r.eta_s, r.eta_s_t_s, r.eta_s_x_m, \
-             r.eta_y, r.eta_y_t_s, r.eta_y_x_m, r.eta_g, r.eta_g_t_s, r.eta_g_x_m \
+             r.eta_y, r.eta_y_t_s, r.eta_y_x_m, r.eta_g, r.eta_g_t_s, r.eta_g_x_m, \
+             r.deck_eta_o, r.deck_eta_o_t_s, r.deck_eta_o_x_m, r.deck_eta_s, r.deck_eta_s_t_s, \
+             r.deck_eta_s_x_m, r.deck_eta_y, r.deck_eta_y_t_s, r.deck_eta_y_x_m, r.deck_eta_g, \
+             r.deck_eta_g_t_s, r.deck_eta_g_x_m \
              FROM jobs j JOIN chains c ON c.id = j.chain_id \
              JOIN scenarios s ON s.id = c.scenario_id JOIN speeds sp ON sp.id = j.speed_id \
              LEFT JOIN results r ON r.job_id = j.id WHERE j.id = ?",
@@ -569,6 +584,14 @@ impl CampaignStore for SqliteStore {
                     stored_max(&r, 15),
                     stored_max(&r, 18),
                     stored_max(&r, 21),
+                ]
+            }),
+            stored_deck: has_result.then(|| {
+                [
+                    stored_max(&r, 24),
+                    stored_max(&r, 27),
+                    stored_max(&r, 30),
+                    stored_max(&r, 33),
                 ]
             }),
         })
@@ -605,5 +628,63 @@ impl CampaignStore for SqliteStore {
         // Closing the last connection checkpoints the write-ahead log into the database file.
         self.pool.close().await;
         drop(self.lock.lock().unwrap_or_else(|e| e.into_inner()).take());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+
+    /// A database of the first schema (0001 only) with one result opens with this build: the deck
+    /// columns are added empty and the stored maxima keep their meaning (the whole crossing).
+    #[tokio::test]
+    async fn a_first_schema_database_gains_empty_deck_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let first = dir.path().join("first");
+        std::fs::create_dir(&first).unwrap();
+        std::fs::write(
+            first.join("0001_campaign_store.sql"),
+            include_str!("../../../migrations/0001_campaign_store.sql"),
+        )
+        .unwrap();
+        let db = dir.path().join("old.wvbi.sqlite");
+        let pool = SqlitePoolOptions::new()
+            .connect_with(options(&db, true, 1024))
+            .await
+            .unwrap();
+        sqlx::migrate::Migrator::new(first.as_path())
+            .await
+            .unwrap()
+            .run(&pool)
+            .await
+            .unwrap();
+        for sql in [
+            "INSERT INTO scenarios VALUES (1, 110.0, 4, 28.16, 'vehicle1', 110000, 0, 2200, 1)",
+            "INSERT INTO chains VALUES (1, 1, 0, 7, 9)",
+            "INSERT INTO speeds VALUES (1, 50.0, 'mph', 22.352, 80.4672)",
+            "INSERT INTO jobs (id, chain_id, speed_id, state, attempts) VALUES (1, 1, 1, 'done', 1)",
+            "INSERT INTO results VALUES (1, 1, 0.6, 33.6, 502.3, 0.7, 27.9, 374.0, 1.01, 33.8, 505.0, \
+             1.01, 33.8, 505.0, 'yawing', 7101, '1', 1, 20, 7, 9, 0)",
+        ] {
+            sqlx::query(sql).execute(&pool).await.unwrap();
+        }
+        pool.close().await;
+
+        let s = SqliteStore::open_existing(&db).await.unwrap();
+        let rs = s.results(&Filter::default()).await.unwrap();
+        assert_eq!(rs.len(), 1);
+        let r = &rs[0].result;
+        assert_eq!(r.eta[3].map(|m| m.value), Some(1.01));
+        assert_eq!(r.governing, Some(Governing::Yawing));
+        assert_eq!((r.deck_eta, r.deck_governing), ([None; 4], None));
+        let view: (f64, Option<f64>) =
+            sqlx::query_as("SELECT eta_g, deck_eta_g FROM job_results WHERE job_id = 1")
+                .fetch_one(s.pool())
+                .await
+                .unwrap();
+        assert_eq!(view, (1.01, None));
+        s.close().await;
     }
 }

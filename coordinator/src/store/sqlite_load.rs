@@ -120,7 +120,7 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
         }
     }
     let rows = sqlx::query(
-        "SELECT j.id, j.state, j.attempts, j.last_error, r.eta_g FROM jobs j \
+        "SELECT j.id, j.state, j.attempts, j.last_error, r.eta_g, r.deck_eta_g FROM jobs j \
          LEFT JOIN results r ON r.job_id = j.id WHERE j.attempts > 0 OR j.state IN ('done', 'failed')",
     )
     .fetch_all(s.pool())
@@ -134,6 +134,7 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
                 attempts: r.get::<i64, _>(2) as u32,
                 last_error: r.get(3),
                 eta_g: r.get(4),
+                deck_eta_g: r.get(5),
             })
         })
         .collect::<Result<Vec<_>, StoreError>>()?;

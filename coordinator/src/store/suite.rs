@@ -51,6 +51,18 @@ fn result(job_id: u64, eta_g: f64, worker_id: u64) -> ResultRow {
         attempt: 1,
         eta: [max(0.25), max(0.5), max(eta_g), max(eta_g)],
         governing: Some(Governing::Yawing),
+        // The deck reading: a smaller η_y, and η_s governs.
+        deck_eta: [
+            max(0.25),
+            max(0.5),
+            max(eta_g / 4.0),
+            max(0.5f64.max(eta_g / 4.0)),
+        ],
+        deck_governing: Some(if eta_g / 4.0 > 0.5 {
+            Governing::Yawing
+        } else {
+            Governing::SideSlip
+        }),
         steps: 7101,
         solver_version: "test".into(),
         worker_id,
@@ -222,19 +234,26 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
     assert_eq!(l.critical.len(), 1);
     assert_eq!(l.critical.get(&1), Some(&(0.0, false)));
     assert_eq!(l.max_worker_id, 1);
-    let known: Vec<(u64, StateKind, u32, Option<f64>)> = l
+    let known: Vec<_> = l
         .known
         .iter()
-        .map(|k| (k.id, k.status, k.attempts, k.eta_g))
+        .map(|k| (k.id, k.status, k.attempts, k.eta_g, k.deck_eta_g))
         .collect();
     assert_eq!(
         known,
         [
-            (1, StateKind::Leased, 1, None),
-            (4, StateKind::Done, 1, Some(0.75)),
-            (5, StateKind::Ready, 1, None),
-            (7, StateKind::Failed, 3, None),
+            (1, StateKind::Leased, 1, None, None),
+            (4, StateKind::Done, 1, Some(0.75), Some(0.5)),
+            (5, StateKind::Ready, 1, None, None),
+            (7, StateKind::Failed, 3, None, None),
         ]
+    );
+    // The scheduler is fed the reading the campaign assesses.
+    use wvbi_core::solver::AssessWindow;
+    assert_eq!(l.known[1].assessed_eta_g(AssessWindow::Deck), Some(0.5));
+    assert_eq!(
+        l.known[1].assessed_eta_g(AssessWindow::Crossing),
+        Some(0.75)
     );
     assert_eq!(
         l.known[3].last_error.as_deref(),
@@ -406,6 +425,7 @@ pub(super) async fn replays_a_job(s: &dyn CampaignStore) {
     .expect("commit");
     let j = s.job_for_replay(5).await.expect("job 5");
     assert_eq!(j.stored.map(|m| m[3]), Some(max(1.25)));
+    assert_eq!(j.stored_deck.map(|m| m[2]), Some(max(1.25 / 4.0)));
     assert!(matches!(
         s.job_for_replay(99).await,
         Err(StoreError::NoSuchJob { id: 99, jobs: 12 })

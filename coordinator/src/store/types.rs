@@ -5,6 +5,7 @@ use std::collections::HashMap;
 
 use serde::Serialize;
 use wvbi_core::config::CampaignSources;
+use wvbi_core::solver::AssessWindow;
 
 use super::StoreError;
 pub use crate::scheduler::{StateCounts, StateKind};
@@ -67,8 +68,22 @@ pub struct KnownJob {
     pub status: StateKind,
     pub attempts: u32,
     pub last_error: Option<String>,
-    /// η_G of its result, if it has one.
+    /// η_G of its result over the whole crossing, if it has one.
     pub eta_g: Option<f64>,
+    /// η_G of its result over the deck, if it has one (none in results stored before the deck reading).
+    pub deck_eta_g: Option<f64>,
+}
+
+impl KnownJob {
+    /// η_G of the reading `assess` (the campaign's `solver.assess`) for the scheduler. A result that
+    /// has the whole crossing's η_G but no deck one was stored before the deck reading existed; it
+    /// gives the whole crossing's, which is never below the deck's (a conservative V_c).
+    pub fn assessed_eta_g(&self, assess: AssessWindow) -> Option<f64> {
+        match assess {
+            AssessWindow::Crossing => self.eta_g,
+            AssessWindow::Deck => self.deck_eta_g.or(self.eta_g),
+        }
+    }
 }
 
 /// The campaign as the store holds it, for the scheduler and the service.
@@ -149,19 +164,33 @@ impl Governing {
     }
 }
 
-/// One result, for the store. `eta` is [η_o, η_s, η_y, η_G].
+/// One result, for the store. `eta` is [η_o, η_s, η_y, η_G] over the whole crossing (approach, deck
+/// and run-out) with `governing` its mode; `deck_eta` and `deck_governing` the same over the deck
+/// (front axle on to rear axle off; docs/physics.md §7).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResultRow {
     pub job_id: u64,
     pub attempt: u32,
     pub eta: [Option<StoredMax>; 4],
     pub governing: Option<Governing>,
+    pub deck_eta: [Option<StoredMax>; 4],
+    pub deck_governing: Option<Governing>,
     pub steps: u64,
     pub solver_version: String,
     pub worker_id: u64,
     pub wall_time_ms: u64,
     pub wind_seed: u64,
     pub road_seed: u64,
+}
+
+impl ResultRow {
+    /// The maxima [η_o, η_s, η_y, η_G] and governing mode of the reading `assess`.
+    pub fn assessed(&self, assess: AssessWindow) -> (&[Option<StoredMax>; 4], Option<Governing>) {
+        match assess {
+            AssessWindow::Deck => (&self.deck_eta, self.deck_governing),
+            AssessWindow::Crossing => (&self.eta, self.governing),
+        }
+    }
 }
 
 /// A decided V_c of a chain.
@@ -351,8 +380,10 @@ pub struct ReplayJob {
     pub speed_m_s: f64,
     pub wind_seed: u64,
     pub road_seed: u64,
-    /// Its stored maxima [η_o, η_s, η_y, η_G], when it has a result.
+    /// Its stored maxima [η_o, η_s, η_y, η_G] over the whole crossing, when it has a result.
     pub stored: Option<[Option<StoredMax>; 4]>,
+    /// The same over the deck.
+    pub stored_deck: Option<[Option<StoredMax>; 4]>,
 }
 
 /// Ladder chains and how many have a decided V_c.
@@ -427,5 +458,26 @@ impl Status {
             scenarios,
             workers,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_result_without_a_deck_reading_is_assessed_on_the_whole_crossing() {
+        let mut k = KnownJob {
+            id: 1,
+            status: StateKind::Done,
+            attempts: 1,
+            last_error: None,
+            eta_g: Some(1.2),
+            deck_eta_g: Some(0.9),
+        };
+        assert_eq!(k.assessed_eta_g(AssessWindow::Deck), Some(0.9));
+        assert_eq!(k.assessed_eta_g(AssessWindow::Crossing), Some(1.2));
+        k.deck_eta_g = None;
+        assert_eq!(k.assessed_eta_g(AssessWindow::Deck), Some(1.2));
     }
 }

@@ -104,11 +104,14 @@ impl Writer {
 const RESULT_CHUNK: usize = 64;
 
 fn insert_results_sql(rows: usize) -> String {
-    let row = format!("({})", vec!["?"; 22].join(", "));
+    let row = format!("({})", vec!["?"; 35].join(", "));
     format!(
         "INSERT INTO results (job_id, attempt, eta_o, eta_o_t_s, eta_o_x_m, eta_s, eta_s_t_s, eta_s_x_m, \
          eta_y, eta_y_t_s, eta_y_x_m, eta_g, eta_g_t_s, eta_g_x_m, governing, steps, solver_version, \
-         worker_id, wall_time_ms, wind_seed, road_seed, reported_ms) VALUES {} ON CONFLICT (job_id) DO NOTHING",
+         worker_id, wall_time_ms, wind_seed, road_seed, reported_ms, \
+         deck_eta_o, deck_eta_o_t_s, deck_eta_o_x_m, deck_eta_s, deck_eta_s_t_s, deck_eta_s_x_m, \
+         deck_eta_y, deck_eta_y_t_s, deck_eta_y_x_m, deck_eta_g, deck_eta_g_t_s, deck_eta_g_x_m, \
+         deck_governing) VALUES {} ON CONFLICT (job_id) DO NOTHING",
         vec![row; rows].join(", ")
     )
 }
@@ -230,6 +233,13 @@ async fn write_results(
                 .bind(r.wind_seed as i64)
                 .bind(r.road_seed as i64)
                 .bind(now);
+            for m in &r.deck_eta {
+                q = q
+                    .bind(m.map(|m| m.value))
+                    .bind(m.map(|m| m.t_s))
+                    .bind(m.map(|m| m.x_m));
+            }
+            q = q.bind(r.deck_governing.map(|g| g.as_str()));
         }
         q.execute(&mut *conn).await?;
     }

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::loads::deck::SkewRule;
-use crate::solver::SolverSettings;
+use crate::solver::{AssessWindow, SolverSettings};
 
 /// `[solver]`: integration, loads and the bridge's modal model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,6 +35,10 @@ pub struct SolverSection {
     /// Off-diagonal modal aeroelastic terms smaller than this fraction of the geometric mean of their
     /// diagonal terms are skipped (0 keeps all) **(choice: 0.1; see `solver::Aeroelastic`)**.
     pub aeroelastic_coupling_threshold: f64,
+    /// Over which states the accident ratios are assessed (V_c follows it): "deck" (front axle on the
+    /// deck to rear axle off it, default) or "crossing" (approach and run-out included)
+    /// **(choice; see `solver::observe`)**. Every result keeps both readings.
+    pub assess: AssessWindow,
 }
 
 impl Default for SolverSection {
@@ -54,6 +58,7 @@ impl Default for SolverSection {
             max_modes: 400,
             tyre_patch_m: 0.25,
             aeroelastic_coupling_threshold: 0.1,
+            assess: AssessWindow::Deck,
         }
     }
 }

@@ -4,7 +4,8 @@
 //! - [`crossing`]: what a crossing integrates and the checks on it;
 //! - `plan`: the constant part of the effective Newmark system, factorised once;
 //! - [`step`]: [`CoupledSystem`], one time step as a state transition;
-//! - [`observe`]: observers of the states — time histories and accident-ratio maxima;
+//! - [`observe`]: observers of the states — time histories and accident-ratio maxima (over the deck
+//!   and over the whole crossing);
 //! - [`accident`]: the accident ratios of Eq. 5 for any wheel layout;
 //! - [`error`]: the errors, [`SolverError`];
 //! - [`road`]: the road surface under the wheels;
@@ -25,7 +26,8 @@ pub use coupled::simulate;
 pub use crossing::{AeroLoads, Aeroelastic, Crossing, Forcing, NoForcing, SolverSettings};
 pub use error::{Factorisation, SolverError};
 pub use observe::{
-    AccidentMaxima, AccidentMode, History, HistoryRecorder, JobResult, Maximum, Observer, StepView,
+    AccidentMaxima, AccidentMode, AssessWindow, DeckWindow, History, HistoryRecorder, JobResult,
+    Maxima, Maximum, Observer, StepView,
 };
 pub use road::Road;
 pub use step::{CoupledSystem, Dimensions};

@@ -4,11 +4,17 @@
 //! [`StepView`]; [`HistoryRecorder`] appends it to the time histories ([`History`]) and
 //! [`AccidentMaxima`] keeps the time maxima of the accident ratios of paper Eq. 5 (§2 step 3) with their
 //! time and the centroid's deck x, which make the [`JobResult`].
+//!
+//! **Assessment window (choice, `solver.assess`; docs/physics.md §7).** The maxima are kept twice in
+//! one pass: over the [`DeckWindow`] — from the front axle entering the deck to the rear axle leaving
+//! it, the crossing of the bridge that the paper assesses — and over the whole crossing, approach and
+//! run-out included. A [`JobResult`] carries both readings; [`JobResult::assessed`] gives the one a
+//! campaign's [`AssessWindow`] assesses (default: the deck).
 
 use serde::{Deserialize, Serialize};
 
 use super::accident::AccidentRatios;
-use super::crossing::AeroLoads;
+use super::crossing::{AeroLoads, Crossing};
 use super::step::{dot, CoupledSystem, Dimensions};
 use crate::vehicle::ContactDirection;
 
@@ -84,16 +90,106 @@ pub enum AccidentMode {
     Yawing,
 }
 
-/// What one simulation returns.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct JobResult {
-    /// Time maxima of the accident ratios; `None` for vehicles for which Eq. 5 is not defined (no
-    /// aerodynamic body, or not two wheel lines; see [`super::accident`]).
+/// Over which states of a crossing the accident ratios are assessed (`solver.assess`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AssessWindow {
+    /// From the vehicle's front axle entering the deck to its rear axle leaving it ([`DeckWindow`]):
+    /// the crossing of the bridge (paper §2 step 3, §3.5).
+    #[default]
+    Deck,
+    /// Every state: approach, deck and run-out.
+    Crossing,
+}
+
+impl AssessWindow {
+    /// The setting's name in the campaign file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AssessWindow::Deck => "deck",
+            AssessWindow::Crossing => "crossing",
+        }
+    }
+}
+
+/// The states of a crossing on the deck: the centroid's travel coordinate s with the frontmost contact
+/// on or past the deck's start (s + front ≥ 0) and the rearmost one not yet past its end
+/// (s + rear ≤ deck length).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeckWindow {
+    /// Largest and smallest contact x offset from the centroid (forward positive), m.
+    pub front_m: f64,
+    pub rear_m: f64,
+    /// Length of the deck along the travel coordinate: the x extent of the vehicle's girder, m.
+    pub deck_len_m: f64,
+}
+
+impl DeckWindow {
+    /// The window of a crossing (empty when the vehicle has no contacts or the girder no nodes).
+    pub fn of(c: &Crossing) -> DeckWindow {
+        let offsets = c.vehicle.contacts.iter().map(|k| k.x_offset);
+        let front_m = offsets.clone().fold(f64::NEG_INFINITY, f64::max);
+        let rear_m = offsets.fold(f64::INFINITY, f64::min);
+        let deck_len_m = c
+            .bridge
+            .girders
+            .get(c.girder)
+            .and_then(|g| Some(g.x.last()? - g.x.first()?))
+            .unwrap_or(f64::NAN);
+        DeckWindow {
+            front_m,
+            rear_m,
+            deck_len_m,
+        }
+    }
+
+    /// Whether the centroid at travel coordinate `s` (m) is in the window.
+    pub fn contains(&self, s: f64) -> bool {
+        s + self.front_m >= 0.0 && s + self.rear_m <= self.deck_len_m
+    }
+
+    /// The centroid's travel coordinates where the window opens and closes, m.
+    pub fn s_range(&self) -> (f64, f64) {
+        (-self.front_m, self.deck_len_m - self.rear_m)
+    }
+}
+
+/// The accident-ratio maxima of one reading (one window of the crossing). `None`: Eq. 5 is not
+/// defined for the vehicle (no aerodynamic body, or not two wheel lines; see [`super::accident`]), or,
+/// for the deck reading, the vehicle never had a state in the [`DeckWindow`] (possible only in a
+/// crossing that starts or ends on the deck, never in a campaign's).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Maxima {
     pub eta_o: Option<Maximum>,
     pub eta_s: Option<Maximum>,
     pub eta_y: Option<Maximum>,
     pub eta_g: Option<Maximum>,
     pub governing: Option<AccidentMode>,
+}
+
+impl Maxima {
+    /// No reading.
+    pub const NONE: Maxima = Maxima {
+        eta_o: None,
+        eta_s: None,
+        eta_y: None,
+        eta_g: None,
+        governing: None,
+    };
+
+    /// [η_o, η_s, η_y, η_G].
+    pub fn etas(&self) -> [Option<Maximum>; 4] {
+        [self.eta_o, self.eta_s, self.eta_y, self.eta_g]
+    }
+}
+
+/// What one simulation returns.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobResult {
+    /// Time maxima of the accident ratios over the [`DeckWindow`].
+    pub deck: Maxima,
+    /// Time maxima over every state of the crossing, approach and run-out included.
+    pub crossing: Maxima,
     pub steps: usize,
     /// DOFs integrated: the active modes and the vehicle's DOFs.
     pub dof: usize,
@@ -103,49 +199,100 @@ pub struct JobResult {
     pub active_modes: usize,
 }
 
-/// Running time maxima of η_o, η_s and η_y (Eq. 5), and η_G from them.
-#[derive(Debug, Clone)]
-pub struct AccidentMaxima {
-    defined: bool,
+impl JobResult {
+    /// The reading a campaign assesses.
+    pub fn assessed(&self, w: AssessWindow) -> &Maxima {
+        match w {
+            AssessWindow::Deck => &self.deck,
+            AssessWindow::Crossing => &self.crossing,
+        }
+    }
+}
+
+/// Running maxima of η_o, η_s and η_y of one window.
+#[derive(Debug, Clone, Copy)]
+struct Running {
     eta_o: Maximum,
     eta_s: Maximum,
     eta_y: Maximum,
+    /// States with ratios seen.
+    states: usize,
+}
+
+impl Running {
+    fn new() -> Self {
+        Running {
+            eta_o: Maximum::none(),
+            eta_s: Maximum::none(),
+            eta_y: Maximum::none(),
+            states: 0,
+        }
+    }
+
+    fn update(&mut self, r: &AccidentRatios, t: f64, x: f64) {
+        self.eta_o.update(r.overturning, t, x);
+        self.eta_s.update(r.side_slip, t, x);
+        self.eta_y.update(r.yawing, t, x);
+        self.states += 1;
+    }
+
+    /// η_G is the largest of the three, the first in the order η_o, η_s, η_y on a tie.
+    fn maxima(&self, defined: bool) -> Maxima {
+        if !defined {
+            return Maxima::NONE;
+        }
+        let mut eg = Maximum::none();
+        let mut governing = None;
+        for (m, mode) in [
+            (self.eta_o, AccidentMode::Overturning),
+            (self.eta_s, AccidentMode::SideSlip),
+            (self.eta_y, AccidentMode::Yawing),
+        ] {
+            if m.value > eg.value {
+                eg = m;
+                governing = Some(mode);
+            }
+        }
+        Maxima {
+            eta_o: Some(self.eta_o),
+            eta_s: Some(self.eta_s),
+            eta_y: Some(self.eta_y),
+            eta_g: Some(eg),
+            governing,
+        }
+    }
+}
+
+/// Running time maxima of η_o, η_s and η_y (Eq. 5), and η_G from them, over the whole crossing and
+/// over its [`DeckWindow`].
+#[derive(Debug, Clone)]
+pub struct AccidentMaxima {
+    defined: bool,
+    window: DeckWindow,
+    crossing: Running,
+    deck: Running,
 }
 
 impl AccidentMaxima {
     pub fn new(sys: &CoupledSystem) -> Self {
         AccidentMaxima {
             defined: sys.has_accident_ratios(),
-            eta_o: Maximum::none(),
-            eta_s: Maximum::none(),
-            eta_y: Maximum::none(),
+            window: DeckWindow::of(sys.crossing()),
+            crossing: Running::new(),
+            deck: Running::new(),
         }
     }
 
-    /// The job result: the maxima (η_G the largest of the three, the first in the order η_o, η_s, η_y
-    /// on a tie) and the crossing's sizes.
+    /// The window the deck reading is taken over.
+    pub fn window(&self) -> DeckWindow {
+        self.window
+    }
+
+    /// The job result: both readings and the crossing's sizes.
     pub fn result(&self, dims: Dimensions) -> JobResult {
-        let mut eg = Maximum::none();
-        let mut governing = None;
-        if self.defined {
-            for (m, mode) in [
-                (self.eta_o, AccidentMode::Overturning),
-                (self.eta_s, AccidentMode::SideSlip),
-                (self.eta_y, AccidentMode::Yawing),
-            ] {
-                if m.value > eg.value {
-                    eg = m;
-                    governing = Some(mode);
-                }
-            }
-        }
-        let some = |m: Maximum| self.defined.then_some(m);
         JobResult {
-            eta_o: some(self.eta_o),
-            eta_s: some(self.eta_s),
-            eta_y: some(self.eta_y),
-            eta_g: some(eg),
-            governing,
+            deck: self.deck.maxima(self.defined && self.deck.states > 0),
+            crossing: self.crossing.maxima(self.defined),
             steps: dims.steps,
             dof: dims.dof,
             modes: dims.modes,
@@ -157,9 +304,10 @@ impl AccidentMaxima {
 impl Observer for AccidentMaxima {
     fn observe(&mut self, s: &StepView) {
         if let Some(r) = s.ratios {
-            self.eta_o.update(r.overturning, s.time_s, s.x_m);
-            self.eta_s.update(r.side_slip, s.time_s, s.x_m);
-            self.eta_y.update(r.yawing, s.time_s, s.x_m);
+            self.crossing.update(&r, s.time_s, s.x_m);
+            if self.window.contains(s.s_m) {
+                self.deck.update(&r, s.time_s, s.x_m);
+            }
         }
     }
 }
