@@ -36,7 +36,7 @@ pub enum Road<'a> {
 ///   road does inside the step, so a short, steep feature (a ramp of a few millimetres) gives the
 ///   physical impulse at any Δt.
 /// - `Slope`: the slope of the road at the contact times the speed, ṙ = V·dr/ds (the solver before
-///   solver version 3). A step that samples a steep ramp gives an impulse many times the physical one.
+///   solver version 2). A step that samples a steep ramp gives an impulse many times the physical one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RoadRate {
