@@ -24,6 +24,8 @@ use sha2::{Digest, Sha256};
 pub enum SeedKind {
     Wind,
     Road,
+    /// The bootstrap of a scenario's V_c sample (paper Eq. 7, docs/physics.md §8).
+    Bootstrap,
 }
 
 impl SeedKind {
@@ -31,6 +33,7 @@ impl SeedKind {
         match self {
             SeedKind::Wind => "wind",
             SeedKind::Road => "road",
+            SeedKind::Bootstrap => "bootstrap",
         }
     }
 }
@@ -72,6 +75,33 @@ pub fn road_record_seed(campaign_seed: u64, record: u64, track_distance: f64) ->
         SeedKind::Road,
         &[record as i64, milli(track_distance)],
     )
+}
+
+/// Seed of the bootstrap of scenario (β, lane, U_3s, vehicle) (docs/physics.md §8).
+///
+/// SHA-256(`"wvbi/v1/bootstrap/"` ‖ campaign seed ‖ β in millidegrees ‖ lane ‖ U_3s in mm/s ‖ byte length
+/// of the vehicle name ‖ its UTF-8 bytes), first 8 bytes little endian, integers as 8-byte little endian:
+/// the same rounding of values to keys as the records', and the name is length-prefixed so that no two
+/// keys share their bytes.
+pub fn scenario_seed(campaign_seed: u64, beta_deg: f64, lane: u32, u3s: f64, vehicle: &str) -> u64 {
+    let mut h = Sha256::new();
+    h.update(b"wvbi/v1/");
+    h.update(SeedKind::Bootstrap.tag().as_bytes());
+    h.update(b"/");
+    h.update(campaign_seed.to_le_bytes());
+    for k in [
+        milli(beta_deg),
+        i64::from(lane),
+        milli(u3s),
+        vehicle.len() as i64,
+    ] {
+        h.update(k.to_le_bytes());
+    }
+    h.update(vehicle.as_bytes());
+    let d = h.finalize();
+    let mut b = [0u8; 8];
+    b.copy_from_slice(&d[..8]);
+    u64::from_le_bytes(b)
 }
 
 /// The ChaCha key of a record's random numbers.
@@ -124,6 +154,15 @@ mod tests {
         assert_ne!(a, wind_record_seed(7, 100.0, 28.16, 3));
         assert_ne!(a, wind_record_seed(8, 110.0, 28.16, 3));
         assert_ne!(road_record_seed(7, 3, 2.2), road_record_seed(7, 3, 2.0));
+        let s = scenario_seed(7, 110.0, 4, 28.16, "vehicle1");
+        assert_eq!(
+            s,
+            scenario_seed(7, 110.000_000_1, 4, 28.160_000_1, "vehicle1")
+        );
+        assert_ne!(s, scenario_seed(7, 110.0, 1, 28.16, "vehicle1"));
+        assert_ne!(s, scenario_seed(7, 110.0, 4, 28.16, "vehicle2"));
+        assert_ne!(s, scenario_seed(8, 110.0, 4, 28.16, "vehicle1"));
+        assert_ne!(s, scenario_seed(7, 110.0, 4, 34.13, "vehicle1"));
         // Kinds are separated even for colliding integers.
         assert_ne!(
             record_seed(1, SeedKind::Wind, &[1, 2]),

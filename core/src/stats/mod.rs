@@ -1,8 +1,17 @@
-//! Statistics used to check generated records against their targets: Welch spectral estimates,
-//! co-coherence, moments and table interpolation.
+//! Statistics: the checks of generated records against their targets (Welch spectral estimates,
+//! co-coherence, moments and table interpolation) and the reduction of a campaign's results of paper
+//! §4.1–4.3 (bootstrap, fits, records needed, accident probabilities, critical wind curves;
+//! docs/physics.md §8).
 
+pub mod bootstrap;
+pub mod error;
 pub mod report;
 pub mod welch;
+
+pub use bootstrap::{
+    bootstrap, bootstrap_many, BootstrapCurve, BootstrapOptions, BootstrapPoint, PercentileMethod,
+};
+pub use error::StatsError;
 
 pub use welch::{band_mean, welch_cross, welch_psd, CrossSpectrum};
 
