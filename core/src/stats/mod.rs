@@ -5,6 +5,7 @@
 
 pub mod bootstrap;
 pub mod error;
+pub mod fit;
 pub mod report;
 pub mod welch;
 
@@ -12,6 +13,10 @@ pub use bootstrap::{
     bootstrap, bootstrap_many, BootstrapCurve, BootstrapOptions, BootstrapPoint, PercentileMethod,
 };
 pub use error::StatsError;
+pub use fit::{
+    fit_inverse_sqrt, fit_points, fit_power_law, records_needed, InverseSqrtFit, PowerLawFit,
+    RecordsRule, DEFAULT_TARGET_WIDTH,
+};
 
 pub use welch::{band_mean, welch_cross, welch_psd, CrossSpectrum};
 
