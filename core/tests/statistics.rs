@@ -7,8 +7,8 @@
 use rand::RngCore;
 use wvbi_core::seeds::{scenario_seed, stream};
 use wvbi_core::stats::{
-    bootstrap, bootstrap_many, fit_inverse_sqrt, fit_points, fit_power_law, records_needed,
-    BootstrapOptions, RecordsRule,
+    accident_probabilities, bootstrap, bootstrap_many, fit_inverse_sqrt, fit_points, fit_power_law,
+    records_needed, BootstrapOptions, Ratios, RecordsRule, Rung, RungOutcome, Share,
 };
 
 /// `n` normal values of mean `mu` and standard deviation `sigma` (Box–Muller on a ChaCha stream).
@@ -191,4 +191,79 @@ fn records_needed_on_hand_made_pilots() {
     assert_eq!(RecordsRule::default(), RecordsRule::Eq9);
     assert!(records_needed(0, 0.3, 0.15, RecordsRule::Eq9).is_err());
     assert!(records_needed(10, 0.3, 0.0, RecordsRule::Eq9).is_err());
+}
+
+fn run(o: f64, s: f64, y: f64) -> RungOutcome {
+    RungOutcome::Run(Ratios {
+        overturning: o,
+        side_slip: s,
+        yaw: y,
+        global: o.max(s).max(y),
+    })
+}
+
+fn rung(speed: f64, outcome: RungOutcome) -> Rung {
+    Rung { speed, outcome }
+}
+
+fn counts(s: &Share) -> (usize, usize, usize) {
+    (s.accidents, s.n, s.unknown)
+}
+
+#[test]
+fn accident_shares_count_skipped_and_unrun_rungs() {
+    use RungOutcome::{NotRun, Skipped};
+    let records = vec![
+        // A: overturns at 25, 30 skipped.
+        vec![
+            rung(20.0, run(0.5, 0.5, 0.5)),
+            rung(25.0, run(1.2, 0.3, 0.9)),
+            rung(30.0, Skipped),
+        ],
+        // B: side-slips at 30 (rungs in any order).
+        vec![
+            rung(30.0, run(0.4, 1.1, 0.4)),
+            rung(20.0, run(0.5, 0.5, 0.5)),
+            rung(25.0, run(0.6, 0.6, 0.6)),
+        ],
+        // C: yaws at 20 exactly at the limit (η = 1 is an accident), the rest skipped.
+        vec![
+            rung(20.0, run(0.2, 0.3, 1.0)),
+            rung(25.0, Skipped),
+            rung(30.0, Skipped),
+        ],
+        // D: unfinished, only 20 known.
+        vec![
+            rung(20.0, run(0.5, 0.5, 0.5)),
+            rung(25.0, NotRun),
+            rung(30.0, NotRun),
+        ],
+    ];
+    let p = accident_probabilities(&records);
+    assert_eq!(
+        p.iter().map(|s| s.speed).collect::<Vec<_>>(),
+        [20.0, 25.0, 30.0]
+    );
+    // (accidents, n, unknown) for η_G, η_o, η_s, η_y.
+    let all = |s: &wvbi_core::stats::SpeedProbabilities| {
+        [
+            counts(&s.global),
+            counts(&s.overturning),
+            counts(&s.side_slip),
+            counts(&s.yaw),
+        ]
+    };
+    assert_eq!(all(&p[0]), [(1, 4, 0), (0, 4, 0), (0, 4, 0), (1, 4, 0)]);
+    assert_eq!(all(&p[1]), [(2, 3, 0), (1, 2, 1), (0, 2, 1), (0, 2, 1)]);
+    assert_eq!(all(&p[2]), [(3, 3, 0), (0, 1, 2), (1, 1, 2), (0, 1, 2)]);
+    assert_eq!(p[1].global.share, Some(2.0 / 3.0));
+    // Wilson 95 % of 2 of 3 by hand: p̂ = 2/3, z² = 3.841458881296, d = 1 + z²/3 = 2.280486293765,
+    // centre = (2/3 + z²/6) / d = 0.5730838, half = z/d · √(p̂(1 − p̂)/3 + z²/36) = 0.3654242.
+    let w = p[1].global.wilson95.unwrap();
+    assert!(
+        (w.low - 0.207_659_598_808).abs() < 1e-9 && (w.high - 0.938_508_055_979).abs() < 1e-9,
+        "{w:?}"
+    );
+    // 3 of 3: the upper end is 1.
+    assert_eq!(p[2].global.wilson95.unwrap().high, 1.0);
 }

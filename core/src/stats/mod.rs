@@ -6,6 +6,7 @@
 pub mod bootstrap;
 pub mod error;
 pub mod fit;
+pub mod probability;
 pub mod report;
 pub mod welch;
 
@@ -16,6 +17,10 @@ pub use error::StatsError;
 pub use fit::{
     fit_inverse_sqrt, fit_points, fit_power_law, records_needed, InverseSqrtFit, PowerLawFit,
     RecordsRule, DEFAULT_TARGET_WIDTH,
+};
+pub use probability::{
+    accident_probabilities, share, wilson_interval, Interval, Ratios, Rung, RungOutcome, Share,
+    SpeedProbabilities, Z_95,
 };
 
 pub use welch::{band_mean, welch_cross, welch_psd, CrossSpectrum};
