@@ -7,8 +7,9 @@
 use rand::RngCore;
 use wvbi_core::seeds::{scenario_seed, stream};
 use wvbi_core::stats::{
-    accident_probabilities, bootstrap, bootstrap_many, fit_inverse_sqrt, fit_points, fit_power_law,
-    records_needed, BootstrapOptions, Ratios, RecordsRule, Rung, RungOutcome, Share,
+    accident_probabilities, admissible_gust, bootstrap, bootstrap_many, critical_wind_curve,
+    fit_inverse_sqrt, fit_points, fit_power_law, records_needed, AdmissibleGust, BootstrapOptions,
+    Ratios, RecordsRule, Rung, RungOutcome, Share,
 };
 
 /// `n` normal values of mean `mu` and standard deviation `sigma` (Box–Muller on a ChaCha stream).
@@ -266,4 +267,57 @@ fn accident_shares_count_skipped_and_unrun_rungs() {
     );
     // 3 of 3: the upper end is 1.
     assert_eq!(p[2].global.wilson95.unwrap().high, 1.0);
+}
+
+#[test]
+fn critical_wind_curve_and_admissible_gust_on_a_hand_made_table() {
+    // Three records per gust, μ − 1, μ, μ + 1: σ = 1 (divisor n − 1), μ − 2σ = μ − 2.
+    let level = |mu: f64| vec![mu - 1.0, mu, mu + 1.0];
+    let (a, b, c, d) = (level(110.0), level(130.0), level(50.0), level(80.0));
+    // Given out of order: the curve is sorted by gust.
+    let curve = critical_wind_curve(
+        &[
+            (25.0, &a[..]),
+            (20.0, &b[..]),
+            (35.0, &c[..]),
+            (30.0, &d[..]),
+        ],
+        2.0,
+    )
+    .unwrap();
+    let lower: Vec<(f64, f64)> = curve.points.iter().map(|p| (p.u3s, p.lower)).collect();
+    assert_eq!(
+        lower,
+        [(20.0, 128.0), (25.0, 108.0), (30.0, 78.0), (35.0, 48.0)]
+    );
+    assert!(curve.points.iter().all(|p| p.std_dev == 1.0 && p.n == 3));
+    // 100 lies between 108 (25 m/s) and 78 (30 m/s): U_c = 25 + 5 · 8/30 = 26.333….
+    match admissible_gust(&curve, 100.0).unwrap() {
+        AdmissibleGust::Crossing { u_c } => assert!((u_c - 26.333_333_333_333).abs() < 1e-9),
+        other => panic!("{other:?}"),
+    }
+    // 60 between 78 (30) and 48 (35): 30 + 5 · 18/30 = 33.
+    assert_eq!(
+        admissible_gust(&curve, 60.0),
+        Some(AdmissibleGust::Crossing { u_c: 33.0 })
+    );
+    // At a tabulated level, and at the ends of the table.
+    assert_eq!(
+        admissible_gust(&curve, 108.0),
+        Some(AdmissibleGust::Crossing { u_c: 25.0 })
+    );
+    assert_eq!(
+        admissible_gust(&curve, 128.0),
+        Some(AdmissibleGust::Crossing { u_c: 20.0 })
+    );
+    assert_eq!(
+        admissible_gust(&curve, 130.0),
+        Some(AdmissibleGust::UnsafeAtEveryGust { u3s: 20.0 })
+    );
+    assert_eq!(
+        admissible_gust(&curve, 40.0),
+        Some(AdmissibleGust::SafeUpToHighestGust { u3s: 35.0 })
+    );
+    // A repeated gust level is an error.
+    assert!(critical_wind_curve(&[(25.0, &a[..]), (25.0, &b[..])], 2.0).is_err());
 }

@@ -4,6 +4,7 @@
 //! docs/physics.md §8).
 
 pub mod bootstrap;
+pub mod cwc;
 pub mod error;
 pub mod fit;
 pub mod probability;
@@ -12,6 +13,10 @@ pub mod welch;
 
 pub use bootstrap::{
     bootstrap, bootstrap_many, BootstrapCurve, BootstrapOptions, BootstrapPoint, PercentileMethod,
+};
+pub use cwc::{
+    admissible_gust, critical_wind_curve, opposite_direction_case, AdmissibleGust,
+    CriticalWindCurve, CwcPoint, DEFAULT_K,
 };
 pub use error::StatsError;
 pub use fit::{
