@@ -6,7 +6,8 @@
 //! statistics used to verify them, and the reduction of a campaign's critical speeds (bootstrap, fits,
 //! accident shares, critical wind curves; paper §4, docs/physics.md §8). Equation and section numbers
 //! refer to Camara, Jagadeesh & Divall, "Wind-vehicle-bridge interaction and driving safety
-//! reliability under skew winds" (the paper); `docs/physics.md` sections are those of the project's physics notes.
+//! reliability under skew winds" (the paper); `docs/physics.md` sections are those of the project's
+//! physics notes.
 
 pub mod config;
 pub mod error;
