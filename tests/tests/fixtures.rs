@@ -134,6 +134,53 @@ fn quick_campaign_matches(dir: &Path, records: Option<u64>) {
             assert_eq!(got.len(), want.len(), "{name}: row count");
         }
     }
+    stats_agree_with_the_critical_speeds(dir, db_s);
+}
+
+/// `wvbi results --stats` on the same store: one row per scenario, resting on that scenario's decided
+/// records, its mean V_c inside the range of its sample and its censored count that of `--vc`.
+fn stats_agree_with_the_critical_speeds(dir: &Path, db: &str) {
+    let table = |args: &[&str]| -> Vec<BTreeMap<String, String>> {
+        let text = ok(&common::run_in(dir, args));
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .expect("a header")
+            .split(',')
+            .map(String::from)
+            .collect();
+        lines
+            .map(|l| {
+                header
+                    .iter()
+                    .cloned()
+                    .zip(l.split(',').map(String::from))
+                    .collect()
+            })
+            .collect()
+    };
+    let vc = table(&["results", "--db", db, "--vc", "--csv"]);
+    let stats = table(&["results", "--db", db, "--stats", "--csv"]);
+    let mut by: BTreeMap<String, Vec<(f64, bool)>> = BTreeMap::new();
+    for r in &vc {
+        by.entry(r["scenario_id"].clone())
+            .or_default()
+            .push((r["vc_kmh"].parse().unwrap(), r["censored"] == "1"));
+    }
+    assert_eq!(stats.len(), by.len(), "one --stats row per scenario");
+    for r in &stats {
+        let sample = &by[&r["scenario_id"]];
+        assert_eq!(r["records"], sample.len().to_string());
+        let censored = sample.iter().filter(|x| x.1).count();
+        assert_eq!(r["censored"], censored.to_string());
+        let mean: f64 = r["mean_vc_kmh"].parse().unwrap();
+        let (lo, hi) = sample
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x.0), b.max(x.0))
+            });
+        assert!(mean >= lo - 1e-9 && mean <= hi + 1e-9, "{r:?}");
+    }
 }
 
 #[test]

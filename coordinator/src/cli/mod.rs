@@ -16,6 +16,7 @@ mod retry;
 mod run;
 mod serve;
 mod simulate;
+mod stats;
 mod status;
 
 use std::path::PathBuf;

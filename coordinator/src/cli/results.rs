@@ -43,8 +43,26 @@ pub struct ResultsArgs {
     #[arg(long)]
     pub solver_version: Option<String>,
     /// V_c per (scenario, record) instead of η per job.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "stats")]
     pub vc: bool,
+    /// The bootstrap of each scenario's V_c sample (paper Eq. 7, Table 2): mean, P2.5, P97.5, W95 and
+    /// Ŵ95 at N_r = N, the fits of Eqs. 8–9 over N_r = 1…N and the records a target Ŵ95 needs; on the
+    /// ladders decided so far (`records` says how many).
+    #[arg(long)]
+    pub stats: bool,
+    /// With --stats: one row per scenario and N_r = 1…N (the curves of Figs 9–10).
+    #[arg(long, requires = "stats")]
+    pub curve: bool,
+    /// With --stats: bootstrap resamples per N_r (B).
+    #[arg(long, default_value_t = 1000, requires = "stats", value_parser = clap::value_parser!(u32).range(10..=100_000))]
+    pub replicates: u32,
+    /// With --stats: the Ŵ95 the records needed are computed for.
+    #[arg(long, default_value_t = wvbi_core::stats::DEFAULT_TARGET_WIDTH, requires = "stats")]
+    pub target_w95: f64,
+    /// With --stats: the records-needed rule: `eq9` (N_test (Ŵ95,test / target)², what Eq. 9 implies)
+    /// or `printed-eq10` (the paper's Eq. 10 as printed, without the square on the target).
+    #[arg(long, default_value = "eq9", value_parser = ["eq9", "printed-eq10"], requires = "stats")]
+    pub records_rule: String,
     /// Comma-separated values with a header line.
     #[arg(long, conflicts_with = "json")]
     pub csv: bool,
@@ -295,6 +313,35 @@ pub fn results(a: ResultsArgs) -> Result<()> {
     let format = Format::of(a.csv, a.json);
     runtime()?.block_on(async move {
         let store = open(&db).await?;
+        if a.stats {
+            anyhow::ensure!(
+                a.target_w95.is_finite() && a.target_w95 > 0.0,
+                "--target-w95 {}: allowed a positive number (the paper's is 0.15)",
+                a.target_w95
+            );
+            let seed = match store.latest_spec().await? {
+                Some((_, sources)) => sources.build()?.spec.seed,
+                None => anyhow::bail!("{}: no campaign stored", db.display()),
+            };
+            let options = super::stats::StatsOptions {
+                replicates: a.replicates as usize,
+                target_w95: a.target_w95,
+                rule: if a.records_rule == "printed-eq10" {
+                    wvbi_core::stats::RecordsRule::PrintedEq10
+                } else {
+                    wvbi_core::stats::RecordsRule::Eq9
+                },
+                curve: a.curve,
+            };
+            let vc = store.critical_speeds(&filter).await?;
+            let (columns, rows) = super::stats::stats_rows(&vc, seed, options)?;
+            emit(&columns, &rows, format);
+            if format == Format::Table {
+                eprintln!("{}", super::stats::method_line(options));
+            }
+            store.close().await;
+            return Ok(());
+        }
         if a.vc {
             let rows: Vec<Vec<Cell>> = store
                 .critical_speeds(&filter)

@@ -1,0 +1,308 @@
+//! `wvbi results --stats`: the bootstrap of each scenario's V_c sample (paper §4.1, Eq. 7, Figs 8–10)
+//! with the fits of Eqs. 8–9 (Table 2) and the records a target Ŵ95 needs (Eq. 9), from the critical
+//! speeds decided so far (docs/physics.md §8). Nothing is recomputed: the V_c sets are read from the
+//! store, so the query works on an unfinished campaign and says how many decided ladders each row
+//! rests on.
+
+use std::collections::BTreeMap;
+
+use anyhow::Result;
+use wvbi_coordinator::store::{CriticalRecord, ScenarioKey};
+use wvbi_core::seeds::scenario_seed;
+use wvbi_core::stats::{
+    bootstrap, fit_inverse_sqrt, fit_points, fit_power_law, records_needed, BootstrapCurve,
+    BootstrapOptions, RecordsRule,
+};
+
+use super::output::Cell;
+
+/// Options of the bootstrap query.
+#[derive(Debug, Clone, Copy)]
+pub struct StatsOptions {
+    /// Resamples per N_r (B).
+    pub replicates: usize,
+    /// Target Ŵ95 for the records needed.
+    pub target_w95: f64,
+    pub rule: RecordsRule,
+    /// One row per N_r instead of one per scenario.
+    pub curve: bool,
+}
+
+/// The V_c sample of one scenario, km/h, in record order, with its counts.
+struct Sample {
+    key: ScenarioKey,
+    vc_kmh: Vec<f64>,
+    censored: usize,
+    zeros: usize,
+}
+
+/// Groups decided critical speeds by scenario (in scenario id order, records ascending).
+fn samples(records: &[CriticalRecord]) -> Vec<Sample> {
+    let mut by: BTreeMap<i64, Sample> = BTreeMap::new();
+    for r in records {
+        let s = by.entry(r.scenario.scenario_id).or_insert_with(|| Sample {
+            key: r.scenario.clone(),
+            vc_kmh: Vec::new(),
+            censored: 0,
+            zeros: 0,
+        });
+        s.vc_kmh.push(r.value.kmh);
+        s.censored += usize::from(r.value.censored);
+        s.zeros += usize::from(r.value.kmh == 0.0);
+    }
+    by.into_values().collect()
+}
+
+/// The scenario and how many decided records a row rests on.
+const KEY_COLUMNS: [&str; 6] = [
+    "scenario_id",
+    "beta_deg",
+    "lane",
+    "u3s_m_s",
+    "vehicle",
+    "records",
+];
+
+/// After the key, one row per scenario (Table 2's layout).
+const SUMMARY_COLUMNS: [&str; 15] = [
+    "censored",
+    "zero",
+    "mean_vc_kmh",
+    "p2_5_kmh",
+    "p97_5_kmh",
+    "w95_kmh",
+    "w95_normalised",
+    "fit_a",
+    "fit_b",
+    "fit_r2",
+    "eq9_a",
+    "eq9_r2",
+    "target_w95",
+    "records_needed",
+    "note",
+];
+
+/// After the key, one row per scenario and N_r (`--curve`).
+const CURVE_COLUMNS: [&str; 6] = [
+    "n_r",
+    "mean_vc_kmh",
+    "p2_5_kmh",
+    "p97_5_kmh",
+    "w95_kmh",
+    "w95_normalised",
+];
+
+/// The columns of the query.
+pub fn columns(curve: bool) -> Vec<&'static str> {
+    let tail: &[&str] = if curve {
+        &CURVE_COLUMNS
+    } else {
+        &SUMMARY_COLUMNS
+    };
+    KEY_COLUMNS.iter().chain(tail).copied().collect()
+}
+
+fn key_cells(k: &ScenarioKey, records: usize) -> Vec<Cell> {
+    vec![
+        Cell::Int(k.scenario_id),
+        Cell::Float(k.beta_deg),
+        Cell::Int(k.lane as i64),
+        Cell::Float(k.u3s_m_s),
+        Cell::Text(k.vehicle.clone()),
+        Cell::UInt(records as u64),
+    ]
+}
+
+/// The rows of the query: per scenario (or per scenario and N_r), from the decided critical speeds of
+/// a campaign with seed `campaign_seed`. Returns the columns and the rows.
+pub fn stats_rows(
+    records: &[CriticalRecord],
+    campaign_seed: u64,
+    o: StatsOptions,
+) -> Result<(Vec<&'static str>, Vec<Vec<Cell>>)> {
+    let options = BootstrapOptions {
+        replicates: o.replicates,
+        ..Default::default()
+    };
+    let mut rows = Vec::new();
+    for s in samples(records) {
+        let k = &s.key;
+        let seed = scenario_seed(campaign_seed, k.beta_deg, k.lane, k.u3s_m_s, &k.vehicle);
+        let curve = bootstrap(&s.vc_kmh, seed, &options)?;
+        if o.curve {
+            for p in &curve.points {
+                let mut row = key_cells(k, s.vc_kmh.len());
+                row.extend([
+                    Cell::UInt(p.n_r as u64),
+                    Cell::Float(p.mean),
+                    Cell::Float(p.p2_5),
+                    Cell::Float(p.p97_5),
+                    Cell::Float(p.w95),
+                    p.w95_normalised.into(),
+                ]);
+                rows.push(row);
+            }
+        } else {
+            rows.push(summary_row(&s, &curve, o)?);
+        }
+    }
+    Ok((columns(o.curve), rows))
+}
+
+fn summary_row(s: &Sample, curve: &BootstrapCurve, o: StatsOptions) -> Result<Vec<Cell>> {
+    let mut row = key_cells(&s.key, s.vc_kmh.len());
+    row.extend([Cell::UInt(s.censored as u64), Cell::UInt(s.zeros as u64)]);
+    let Some(last) = curve.points.last() else {
+        row.extend(std::iter::repeat_n(Cell::Null, 11));
+        row.push(Cell::Text("no decided records".into()));
+        return Ok(row);
+    };
+    row.extend([
+        Cell::Float(last.mean),
+        Cell::Float(last.p2_5),
+        Cell::Float(last.p97_5),
+        Cell::Float(last.w95),
+        last.w95_normalised.into(),
+    ]);
+    let points = fit_points(curve);
+    let free = fit_power_law(&points);
+    let eq9 = fit_inverse_sqrt(&points);
+    row.extend([
+        free.map(|f| f.a).into(),
+        free.map(|f| f.b).into(),
+        free.and_then(|f| f.r_squared).into(),
+        eq9.map(|f| f.a).into(),
+        eq9.and_then(|f| f.r_squared).into(),
+        Cell::Float(o.target_w95),
+    ]);
+    let (needed, note) = match last.w95_normalised {
+        None => (
+            Cell::Null,
+            "unsafe at every speed (mean V_c 0): left out of the fits",
+        ),
+        Some(0.0) => (
+            Cell::UInt(s.vc_kmh.len() as u64),
+            "every record gives the same V_c",
+        ),
+        Some(w) => (
+            Cell::UInt(records_needed(s.vc_kmh.len(), w, o.target_w95, o.rule)? as u64),
+            "",
+        ),
+    };
+    row.push(needed);
+    row.push(Cell::Text(note.into()));
+    Ok(row)
+}
+
+/// How the numbers were computed, for people reading a table.
+pub fn method_line(o: StatsOptions) -> String {
+    format!(
+        "bootstrap: B = {} resamples of size N_r with replacement per N_r = 1…N, percentiles by linear \
+         interpolation between order statistics (type 7), seeded from the campaign seed and the \
+         scenario; fits in log space over N_r with Ŵ95 > 0 (fit: Ŵ95 = a N_r^b, Eq. 8; eq9: a/√N_r); \
+         records needed for Ŵ95 = {} by {}",
+        o.replicates,
+        o.target_w95,
+        match o.rule {
+            RecordsRule::Eq9 => "N_test (Ŵ95,test / target)² (Eq. 9)",
+            _ => "the printed Eq. 10",
+        }
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wvbi_coordinator::store::CriticalValue;
+
+    fn record(id: i64, record: u64, kmh: f64, censored: bool) -> CriticalRecord {
+        CriticalRecord {
+            scenario: ScenarioKey {
+                scenario_id: id,
+                beta_deg: 110.0,
+                lane: 4,
+                u3s_m_s: 28.16,
+                vehicle: "vehicle1".into(),
+            },
+            record,
+            value: CriticalValue {
+                m_s: kmh / 3.6,
+                kmh,
+                censored,
+                first_accident_kmh: None,
+            },
+        }
+    }
+
+    fn options() -> StatsOptions {
+        StatsOptions {
+            replicates: 1000,
+            target_w95: 0.15,
+            rule: RecordsRule::Eq9,
+            curve: false,
+        }
+    }
+
+    fn col(row: &[Cell], name: &str) -> Cell {
+        row[columns(false).iter().position(|c| *c == name).unwrap()].clone()
+    }
+
+    fn float(c: Cell) -> f64 {
+        match c {
+            Cell::Float(v) => v,
+            other => panic!("not a float: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn one_row_per_scenario_with_its_counts_and_notes() {
+        let mut vc: Vec<CriticalRecord> = (0..4).map(|r| record(1, r, 128.75, true)).collect();
+        vc.extend((0..3).map(|r| record(2, r, 0.0, false)));
+        vc.extend(
+            [40.0, 60.0, 80.0, 100.0]
+                .iter()
+                .enumerate()
+                .map(|(r, &v)| record(3, r as u64, v, false)),
+        );
+        let (columns, rows) = stats_rows(&vc, 7, options()).unwrap();
+        assert_eq!(columns.len(), 21);
+        assert_eq!(rows.len(), 3);
+        // Every record censored at the top speed: zero width, no more records needed.
+        let r = &rows[0];
+        assert_eq!(col(r, "records"), Cell::UInt(4));
+        assert_eq!(col(r, "censored"), Cell::UInt(4));
+        assert_eq!(float(col(r, "w95_kmh")), 0.0);
+        assert_eq!(col(r, "records_needed"), Cell::UInt(4));
+        // Mean 0: unsafe at every speed, no Ŵ95, no fit, no records needed.
+        let r = &rows[1];
+        assert_eq!(col(r, "zero"), Cell::UInt(3));
+        assert_eq!(col(r, "w95_normalised"), Cell::Null);
+        assert_eq!(col(r, "fit_b"), Cell::Null);
+        assert_eq!(col(r, "records_needed"), Cell::Null);
+        assert!(matches!(col(r, "note"), Cell::Text(t) if t.starts_with("unsafe at every speed")));
+        // 40, 60, 80, 100 km/h: the mean of 1000 replicate means of size 4 is within 5 standard
+        // errors (σ/√4/√1000 = 0.35 km/h) of 70; the percentiles lie inside the sample's range.
+        let r = &rows[2];
+        let mean = float(col(r, "mean_vc_kmh"));
+        assert!((mean - 70.0).abs() < 5.0 * 0.354, "{mean}");
+        let (lo, hi) = (float(col(r, "p2_5_kmh")), float(col(r, "p97_5_kmh")));
+        assert!(
+            (40.0..70.0).contains(&lo) && (70.0..=100.0).contains(&hi),
+            "{lo} {hi}"
+        );
+        let w = float(col(r, "w95_normalised"));
+        assert!((float(col(r, "w95_kmh")) / mean - w).abs() < 1e-12);
+        // Records needed by Eq. 9 from this pilot of 4.
+        let needed = (4.0 * (w / 0.15) * (w / 0.15)).ceil() as u64;
+        assert_eq!(col(r, "records_needed"), Cell::UInt(needed));
+        // The same seed gives the same table; the curve layout has one row per N_r.
+        assert_eq!(stats_rows(&vc, 7, options()).unwrap().1, rows);
+        let curve = StatsOptions {
+            curve: true,
+            ..options()
+        };
+        let (columns, rows) = stats_rows(&vc, 7, curve).unwrap();
+        assert_eq!(columns.len(), 12);
+        assert_eq!(rows.len(), 4 + 3 + 4);
+    }
+}
