@@ -181,6 +181,30 @@ fn stats_agree_with_the_critical_speeds(dir: &Path, db: &str) {
             });
         assert!(mean >= lo - 1e-9 && mean <= hi + 1e-9, "{r:?}");
     }
+    // The critical wind curves: μ and σ (n − 1) of each scenario's V_c, computed here from `--vc`.
+    let cwc = table(&["results", "--db", db, "--cwc", "--csv"]);
+    assert_eq!(cwc.len(), by.len(), "one --cwc row per scenario");
+    for r in &cwc {
+        let sample: Vec<f64> = vc
+            .iter()
+            .filter(|v| {
+                ["beta_deg", "lane", "vehicle", "u3s_m_s"]
+                    .iter()
+                    .all(|c| v[*c] == r[*c])
+            })
+            .map(|v| v["vc_kmh"].parse().unwrap())
+            .collect();
+        let n = sample.len() as f64;
+        let mean = sample.iter().sum::<f64>() / n;
+        let sd = (sample.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let got = |c: &str| r[c].parse::<f64>().unwrap();
+        assert!((got("mean_vc_kmh") - mean).abs() < 1e-9, "{r:?}");
+        assert!((got("sd_vc_kmh") - sd).abs() < 1e-9, "{r:?}");
+        assert!(
+            (got("lower_vc_kmh") - (mean - 2.0 * sd)).abs() < 1e-9,
+            "{r:?}"
+        );
+    }
 }
 
 #[test]

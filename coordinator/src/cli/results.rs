@@ -43,8 +43,22 @@ pub struct ResultsArgs {
     #[arg(long)]
     pub solver_version: Option<String>,
     /// V_c per (scenario, record) instead of η per job.
-    #[arg(long, conflicts_with = "stats")]
+    #[arg(long, conflicts_with_all = ["stats", "cwc"])]
     pub vc: bool,
+    /// Critical wind curves (paper §4.3, Figs 7, 11–12): per (β, lane, vehicle) and gust level, μ and σ
+    /// (n − 1) of the decided V_c and the conservative μ − kσ.
+    #[arg(long, conflicts_with = "stats")]
+    pub cwc: bool,
+    /// With --cwc: the admissible gust U_c (Fig. 13) for each --driving-mph instead, read off μ − kσ by
+    /// linear interpolation over the gust levels, with the opposite-direction rows of the polar plot.
+    #[arg(long, requires = "cwc")]
+    pub uc: bool,
+    /// With --cwc: the k of μ − kσ.
+    #[arg(long, default_value_t = wvbi_core::stats::DEFAULT_K, requires = "cwc")]
+    pub k: f64,
+    /// With --cwc --uc: driving speeds, mph, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [40.0, 70.0], requires = "uc")]
+    pub driving_mph: Vec<f64>,
     /// The bootstrap of each scenario's V_c sample (paper Eq. 7, Table 2): mean, P2.5, P97.5, W95 and
     /// Ŵ95 at N_r = N, the fits of Eqs. 8–9 over N_r = 1…N and the records a target Ŵ95 needs; on the
     /// ladders decided so far (`records` says how many).
@@ -339,6 +353,28 @@ pub fn results(a: ResultsArgs) -> Result<()> {
             if format == Format::Table {
                 eprintln!("{}", super::stats::method_line(options));
             }
+            store.close().await;
+            return Ok(());
+        }
+        if a.cwc {
+            anyhow::ensure!(
+                a.k.is_finite() && a.k >= 0.0,
+                "--k {}: allowed a number ≥ 0 (the paper's is 2)",
+                a.k
+            );
+            let lanes = match store.latest_spec().await? {
+                Some((_, sources)) => sources.build()?.bridge.spec.lanes.len() as u32,
+                None => anyhow::bail!("{}: no campaign stored", db.display()),
+            };
+            let options = super::stats::CwcOptions {
+                k: a.k,
+                uc: a.uc,
+                driving_kmh: a.driving_mph.iter().map(|v| v * 1.609344).collect(),
+                lanes,
+            };
+            let vc = store.critical_speeds(&filter).await?;
+            let (columns, rows) = super::stats::cwc_rows(&vc, &options)?;
+            emit(&columns, &rows, format);
             store.close().await;
             return Ok(());
         }

@@ -10,8 +10,8 @@ use anyhow::Result;
 use wvbi_coordinator::store::{CriticalRecord, ScenarioKey};
 use wvbi_core::seeds::scenario_seed;
 use wvbi_core::stats::{
-    bootstrap, fit_inverse_sqrt, fit_points, fit_power_law, records_needed, BootstrapCurve,
-    BootstrapOptions, RecordsRule,
+    bootstrap, fit_inverse_sqrt, fit_points, fit_power_law, records_needed, AdmissibleGust,
+    BootstrapCurve, BootstrapOptions, RecordsRule,
 };
 
 use super::output::Cell;
@@ -304,5 +304,204 @@ mod tests {
         let (columns, rows) = stats_rows(&vc, 7, curve).unwrap();
         assert_eq!(columns.len(), 12);
         assert_eq!(rows.len(), 4 + 3 + 4);
+    }
+}
+
+/// `--cwc` options: the k of μ − kσ, and with `uc` the driving speeds (km/h) U_c is read for.
+#[derive(Debug, Clone)]
+pub struct CwcOptions {
+    pub k: f64,
+    pub uc: bool,
+    pub driving_kmh: Vec<f64>,
+    /// Lanes of the bridge, for the opposite-direction rows of the polar data.
+    pub lanes: u32,
+}
+
+const CWC_COLUMNS: [&str; 10] = [
+    "beta_deg",
+    "lane",
+    "vehicle",
+    "u3s_m_s",
+    "records",
+    "mean_vc_kmh",
+    "sd_vc_kmh",
+    "k",
+    "lower_vc_kmh",
+    "note",
+];
+
+const UC_COLUMNS: [&str; 9] = [
+    "beta_deg",
+    "lane",
+    "vehicle",
+    "from_beta_deg",
+    "from_lane",
+    "driving_speed_kmh",
+    "u_c_m_s",
+    "reading",
+    "records",
+];
+
+/// (β, lane, vehicle) → gust → decided V_c, km/h.
+type Curves = BTreeMap<(i64, u32, String), BTreeMap<i64, (f64, f64, Vec<f64>)>>;
+
+fn milli(x: f64) -> i64 {
+    (x * 1000.0).round() as i64
+}
+
+fn curves(records: &[CriticalRecord]) -> Curves {
+    let mut by: Curves = BTreeMap::new();
+    for r in records {
+        let k = &r.scenario;
+        by.entry((milli(k.beta_deg), k.lane, k.vehicle.clone()))
+            .or_default()
+            .entry(milli(k.u3s_m_s))
+            .or_insert_with(|| (k.beta_deg, k.u3s_m_s, Vec::new()))
+            .2
+            .push(r.value.kmh);
+    }
+    by
+}
+
+/// Critical wind curves (paper §4.3, Figs 7, 11–12) per (β, lane, vehicle) over the gust levels, or
+/// with `uc` the admissible gust U_c for each driving speed (Fig. 13), with the opposite-direction
+/// rows of the polar plot. A gust level with fewer than two decided records has no σ and is left
+/// out (its row says so).
+pub fn cwc_rows(
+    records: &[CriticalRecord],
+    o: &CwcOptions,
+) -> Result<(Vec<&'static str>, Vec<Vec<Cell>>)> {
+    let mut rows = Vec::new();
+    for ((_, lane, vehicle), levels) in curves(records) {
+        let beta = levels.values().next().map_or(f64::NAN, |l| l.0);
+        let usable: Vec<(f64, &[f64])> = levels
+            .values()
+            .filter(|l| l.2.len() >= 2)
+            .map(|l| (l.1, l.2.as_slice()))
+            .collect();
+        let curve = wvbi_core::stats::critical_wind_curve(&usable, o.k)?;
+        if !o.uc {
+            for (_, u3s, sample) in levels.values() {
+                let p = curve.points.iter().find(|p| p.u3s == *u3s);
+                rows.push(vec![
+                    Cell::Float(beta),
+                    Cell::Int(lane as i64),
+                    Cell::Text(vehicle.clone()),
+                    Cell::Float(*u3s),
+                    Cell::UInt(sample.len() as u64),
+                    p.map(|p| p.mean).into(),
+                    p.map(|p| p.std_dev).into(),
+                    Cell::Float(o.k),
+                    p.map(|p| p.lower).into(),
+                    Cell::Text(if p.is_some() {
+                        String::new()
+                    } else {
+                        "fewer than 2 decided records: no σ".into()
+                    }),
+                ]);
+            }
+            continue;
+        }
+        let records: usize = usable.iter().map(|l| l.1.len()).sum();
+        let mirror = wvbi_core::stats::opposite_direction_case(beta, lane, o.lanes);
+        for &v in &o.driving_kmh {
+            let (u_c, reading) = match wvbi_core::stats::admissible_gust(&curve, v) {
+                Some(AdmissibleGust::Crossing { u_c }) => (Cell::Float(u_c), "interpolated"),
+                Some(AdmissibleGust::UnsafeAtEveryGust { u3s }) => (
+                    Cell::Float(u3s),
+                    "below the lowest gust level (unsafe at every level)",
+                ),
+                Some(AdmissibleGust::SafeUpToHighestGust { u3s }) => (
+                    Cell::Float(u3s),
+                    "above the highest gust level (safe at every level)",
+                ),
+                _ => (Cell::Null, "no gust level with 2 decided records"),
+            };
+            let cases = std::iter::once((beta, lane)).chain(mirror);
+            for (b, l) in cases {
+                rows.push(vec![
+                    Cell::Float(b),
+                    Cell::Int(l as i64),
+                    Cell::Text(vehicle.clone()),
+                    Cell::Float(beta),
+                    Cell::Int(lane as i64),
+                    Cell::Float(v),
+                    u_c.clone(),
+                    Cell::Text(reading.into()),
+                    Cell::UInt(records as u64),
+                ]);
+            }
+        }
+    }
+    let columns: &[&'static str] = if o.uc { &UC_COLUMNS } else { &CWC_COLUMNS };
+    Ok((columns.to_vec(), rows))
+}
+
+#[cfg(test)]
+mod cwc_tests {
+    use super::*;
+    use wvbi_coordinator::store::CriticalValue;
+
+    fn record(beta: f64, lane: u32, u3s: f64, kmh: f64) -> CriticalRecord {
+        CriticalRecord {
+            scenario: ScenarioKey {
+                scenario_id: milli(u3s),
+                beta_deg: beta,
+                lane,
+                u3s_m_s: u3s,
+                vehicle: "vehicle1".into(),
+            },
+            record: 0,
+            value: CriticalValue {
+                m_s: kmh / 3.6,
+                kmh,
+                censored: false,
+                first_accident_kmh: None,
+            },
+        }
+    }
+
+    #[test]
+    fn curve_and_admissible_gust_on_a_hand_made_table() {
+        // Gust 20: V_c 100, 120 (μ 110, σ 14.142, μ − 2σ 81.716); gust 30: 60, 80 (μ 70, μ − 2σ
+        // 41.716); gust 40: only one record (no σ).
+        let vc = vec![
+            record(110.0, 4, 20.0, 100.0),
+            record(110.0, 4, 20.0, 120.0),
+            record(110.0, 4, 30.0, 60.0),
+            record(110.0, 4, 30.0, 80.0),
+            record(110.0, 4, 40.0, 10.0),
+        ];
+        let mut o = CwcOptions {
+            k: 2.0,
+            uc: false,
+            driving_kmh: vec![64.3738, 100.0, 30.0],
+            lanes: 4,
+        };
+        let (columns, rows) = cwc_rows(&vc, &o).unwrap();
+        let at = |row: &Vec<Cell>, name: &str| {
+            row[columns.iter().position(|c| *c == name).unwrap()].clone()
+        };
+        assert_eq!(rows.len(), 3);
+        assert_eq!(at(&rows[0], "mean_vc_kmh"), Cell::Float(110.0));
+        let lower = 110.0 - 2.0 * 200f64.sqrt();
+        assert!(
+            matches!(at(&rows[0], "lower_vc_kmh"), Cell::Float(v) if (v - lower).abs() < 1e-12)
+        );
+        assert_eq!(at(&rows[2], "lower_vc_kmh"), Cell::Null);
+        o.uc = true;
+        let (columns, rows) = cwc_rows(&vc, &o).unwrap();
+        let at = |row: &Vec<Cell>, name: &str| {
+            row[columns.iter().position(|c| *c == name).unwrap()].clone()
+        };
+        // Two rows per speed: the case and its opposite direction (290°, Lane 1).
+        assert_eq!(rows.len(), 6);
+        assert_eq!(at(&rows[1], "beta_deg"), Cell::Float(290.0));
+        assert_eq!(at(&rows[1], "lane"), Cell::Int(1));
+        // 64.3738 km/h (40 mph): between 81.716 at 20 and 41.716 at 30 m/s.
+        let want = 20.0 + (lower - 64.3738) / 40.0 * 10.0;
+        assert!(matches!(at(&rows[0], "u_c_m_s"), Cell::Float(v) if (v - want).abs() < 1e-9));
+        assert!(matches!(at(&rows[2], "reading"), Cell::Text(t) if t.starts_with("below")));
+        assert!(matches!(at(&rows[4], "reading"), Cell::Text(t) if t.starts_with("above")));
     }
 }
