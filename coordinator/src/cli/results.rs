@@ -281,9 +281,16 @@ fn select(
 
 /// The window the campaign in `store` assesses (the default when it holds none yet).
 async fn assess_of(store: &dyn CampaignStore) -> Result<AssessWindow> {
+    Ok(stored_campaign(store)
+        .await?
+        .map_or(AssessWindow::default(), |c| c.spec.solver.assess))
+}
+
+/// The campaign the store holds (its latest version), built from its stored files.
+async fn stored_campaign(store: &dyn CampaignStore) -> Result<Option<wvbi_core::Campaign>> {
     Ok(match store.latest_spec().await? {
-        Some((_, sources)) => sources.build()?.spec.solver.assess,
-        None => AssessWindow::default(),
+        Some((_, sources)) => Some(sources.build()?),
+        None => None,
     })
 }
 
@@ -333,10 +340,10 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 "--target-w95 {}: allowed a positive number (the paper's is 0.15)",
                 a.target_w95
             );
-            let seed = match store.latest_spec().await? {
-                Some((_, sources)) => sources.build()?.spec.seed,
-                None => anyhow::bail!("{}: no campaign stored", db.display()),
+            let Some(campaign) = stored_campaign(&store).await? else {
+                anyhow::bail!("{}: no campaign stored", db.display())
             };
+            let seed = campaign.spec.seed;
             let options = super::stats::StatsOptions {
                 replicates: a.replicates as usize,
                 target_w95: a.target_w95,
@@ -362,10 +369,10 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 "--k {}: allowed a number ≥ 0 (the paper's is 2)",
                 a.k
             );
-            let lanes = match store.latest_spec().await? {
-                Some((_, sources)) => sources.build()?.bridge.spec.lanes.len() as u32,
-                None => anyhow::bail!("{}: no campaign stored", db.display()),
+            let Some(campaign) = stored_campaign(&store).await? else {
+                anyhow::bail!("{}: no campaign stored", db.display())
             };
+            let lanes = campaign.bridge.spec.lanes.len() as u32;
             let options = super::stats::CwcOptions {
                 k: a.k,
                 uc: a.uc,

@@ -94,14 +94,30 @@ fn table_integral(s: &[f64], z: &[f64], a: f64, b: f64) -> f64 {
     sum
 }
 
+/// Whether a table is read through a patch (a table of fewer than two rows, or no patch, is read at
+/// the point).
+fn patched(s: &[f64], patch: f64) -> bool {
+    s.len() >= 2 && patch > 0.0
+}
+
+/// Elevation of a table as a tyre with a patch of `patch` metres sees it.
+fn table_patch_elevation(s: &[f64], z: &[f64], x: f64, patch: f64) -> f64 {
+    if !patched(s, patch) {
+        return table(s, z, x).0;
+    }
+    table_integral(s, z, x - 0.5 * patch, x + 0.5 * patch) / patch
+}
+
 /// (elevation, slope) of a table as a tyre with a patch of `patch` metres sees it.
 fn table_patch(s: &[f64], z: &[f64], x: f64, patch: f64) -> (f64, f64) {
-    if s.len() < 2 || patch <= 0.0 {
+    if !patched(s, patch) {
         return table(s, z, x);
     }
     let (a, b) = (x - 0.5 * patch, x + 0.5 * patch);
-    let mean = table_integral(s, z, a, b) / patch;
-    (mean, (table(s, z, b).0 - table(s, z, a).0) / patch)
+    (
+        table_patch_elevation(s, z, x, patch),
+        (table(s, z, b).0 - table(s, z, a).0) / patch,
+    )
 }
 
 impl Road<'_> {
@@ -129,6 +145,31 @@ impl Road<'_> {
         }
     }
 
+    /// Elevation of a track at travel coordinate s, as the tyre sees it (the first value of
+    /// [`Road::at`], without the slope).
+    #[inline]
+    pub fn elevation(&self, track: TrackSide, s: f64) -> f64 {
+        match self {
+            Road::Flat => 0.0,
+            Road::Profile { profile, origin_s } => {
+                let t = match track {
+                    TrackSide::Windward => Track::Windward,
+                    TrackSide::Leeward => Track::Leeward,
+                };
+                profile.elevation(t, s - origin_s)
+            }
+            Road::Table {
+                s: xs,
+                windward,
+                leeward,
+                patch_m,
+            } => match track {
+                TrackSide::Windward => table_patch_elevation(xs, windward, s, *patch_m),
+                TrackSide::Leeward => table_patch_elevation(xs, leeward, s, *patch_m),
+            },
+        }
+    }
+
     /// (elevation, rate ṙ) of a track seen by a contact at travel coordinate s moving at `speed`, the
     /// rate read as `rate` says over a step of `dt` seconds.
     #[inline]
@@ -140,10 +181,15 @@ impl Road<'_> {
         dt: f64,
         rate: RoadRate,
     ) -> (f64, f64) {
-        let (r, slope) = self.at(track, s);
         match rate {
-            RoadRate::Slope => (r, slope * speed),
-            RoadRate::Step => (r, (r - self.at(track, s - speed * dt).0) / dt),
+            RoadRate::Slope => {
+                let (r, slope) = self.at(track, s);
+                (r, slope * speed)
+            }
+            RoadRate::Step => {
+                let r = self.elevation(track, s);
+                (r, (r - self.elevation(track, s - speed * dt)) / dt)
+            }
         }
     }
 }
