@@ -77,7 +77,7 @@ pub fn plan(c: &Campaign) -> Plan {
     };
     let sc = scenarios(c);
     let speeds = m.speeds.values_m_s();
-    let chains = sc.len() as u64 * m.records;
+    let chains = sc.len() as u64 * m.records.quota();
     let worst = chains * speeds.len() as u64;
     let expected = if c.spec.policy.stop_at_first_accident {
         (worst as f64 * PAPER_STOPPED_LADDER_SHARE).round() as u64
@@ -98,8 +98,8 @@ pub fn plan(c: &Campaign) -> Plan {
         .filter_map(|s| c.vehicle(&s.vehicle).ok())
         .map(|v| milli(v.model.track_distance))
         .collect();
-    let wind_records = groups.len() as u64 * m.records;
-    let road_records = tracks.len() as u64 * m.records;
+    let wind_records = groups.len() as u64 * m.records.quota();
+    let road_records = tracks.len() as u64 * m.records.quota();
     let dt = c.spec.solver.dt_s;
     let steps_per_ladder: f64 = speeds.iter().map(|v| path_length(c) / (v * dt)).sum();
     let mean_steps = steps_per_ladder / speeds.len().max(1) as f64;

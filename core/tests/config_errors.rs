@@ -204,3 +204,71 @@ fn road_rate_and_convective_are_settings_with_named_values() {
     let e = err_text(campaign(&format!("{HEAD}[solver]\nconvective = \"yes\"\n")));
     assert!(e.starts_with("bad.toml:") && e.contains("bool"), "{e}");
 }
+
+/// `examples/quick.toml` with its `matrix.records` line replaced.
+fn quick_with_records(records: &str) -> Result<Campaign, ConfigError> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/quick.toml");
+    let mut src = wvbi_core::config::CampaignSources::load(&path).unwrap();
+    let (head, tail) = src.campaign_text.split_once("\nrecords = ").unwrap();
+    let rest = tail.split_once('\n').map_or("", |x| x.1);
+    src.campaign_text = format!("{head}\nrecords = {records}\n{rest}");
+    src.build()
+}
+
+#[test]
+fn records_are_a_number_or_an_adaptive_design_with_named_errors() {
+    use wvbi_core::config::{AdaptiveRecords, Records};
+    use wvbi_core::stats::RecordsRule;
+    let m = |c: Campaign| c.spec.matrix.unwrap().records;
+    assert_eq!(m(quick_with_records("12").unwrap()), Records::Fixed(12));
+    let a = m(quick_with_records("{ pilot = 5, target_w95 = 0.15, max = 30 }").unwrap());
+    assert_eq!(
+        a,
+        Records::Adaptive(AdaptiveRecords {
+            pilot: 5,
+            target_w95: 0.15,
+            max: 30,
+            rule: RecordsRule::Eq9
+        })
+    );
+    assert_eq!(a.quota(), 30);
+    let a = m(quick_with_records(
+        "{ pilot = 5, target_w95 = 0.15, max = 30, rule = \"printed-eq10\" }",
+    )
+    .unwrap());
+    assert_eq!(a.adaptive().unwrap().rule, RecordsRule::PrintedEq10);
+    for (records, want) in [
+        ("0", &["matrix.records", "allowed: 1 to 1000000"][..]),
+        (
+            "{ pilot = 1, target_w95 = 0.15, max = 30 }",
+            &["matrix.records.pilot", "allowed: 2", "max = 30"],
+        ),
+        (
+            "{ pilot = 40, target_w95 = 0.15, max = 30 }",
+            &["matrix.records.pilot", "40"],
+        ),
+        (
+            "{ pilot = 5, target_w95 = 0, max = 30 }",
+            &["matrix.records.target_w95", "0.15"],
+        ),
+        (
+            "{ pilot = 5, target_w95 = 0.15, max = 2000000 }",
+            &["matrix.records.max", "allowed: 2 to 1000000"],
+        ),
+        (
+            "{ pilot = 5, target = 0.15, max = 30 }",
+            &["target", "target_w95"],
+        ),
+        (
+            "{ pilot = 5, target_w95 = 0.15, max = 30, rule = \"eq10\" }",
+            &["eq10", "`eq9`", "`printed-eq10`"],
+        ),
+        ("\"many\"", &["records", "pilot = 10"]),
+    ] {
+        let e = err_text(quick_with_records(records));
+        assert!(e.contains("quick.toml"), "{records}: {e}");
+        for w in want {
+            assert!(e.contains(w), "{records}: `{w}` missing from {e}");
+        }
+    }
+}

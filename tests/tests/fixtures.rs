@@ -77,7 +77,9 @@ fn ok(out: &std::process::Output) -> String {
 
 /// Runs `examples/quick.toml` with `records` records (all of them when `None`) and checks every row
 /// against the fixtures; with all records, also that no row is missing.
-fn quick_campaign_matches(dir: &Path, records: Option<u64>) {
+/// Runs the quick campaign in `dir` (with `records` as its `matrix.records` when given) and checks every
+/// result and V_c against the fixtures; returns the database path.
+fn quick_campaign_matches(dir: &Path, records: Option<&str>) -> String {
     let ex = common::root().join("examples");
     let mut text = std::fs::read_to_string(ex.join("quick.toml")).expect("examples/quick.toml");
     text = text
@@ -135,6 +137,7 @@ fn quick_campaign_matches(dir: &Path, records: Option<u64>) {
         }
     }
     stats_agree_with_the_critical_speeds(dir, db_s);
+    db_s.to_string()
 }
 
 /// `wvbi results --stats` on the same store: one row per scenario, resting on that scenario's decided
@@ -210,7 +213,101 @@ fn stats_agree_with_the_critical_speeds(dir: &Path, db: &str) {
 #[test]
 fn quick_campaign_reproduces_the_fixtures_on_its_first_records() {
     let dir = tempfile::tempdir().expect("temp dir");
-    quick_campaign_matches(dir.path(), Some(2));
+    quick_campaign_matches(dir.path(), Some("2"));
+}
+
+/// The released records of an adaptive scenario whose records' V_c are `vc` (km/h, record order), by the
+/// rule of docs/physics.md §8.5 computed here from the bootstrap and Eq. 9: estimate after every decided
+/// prefix from the pilot on, release up to the need (never beyond `max`), stop when every released
+/// record is decided and asks for no more, or at the pilot if the mean V_c is 0.
+fn adaptive_released(vc: &[f64], seed: u64, pilot: usize, target: f64, max: usize) -> usize {
+    let mut released = pilot;
+    let mut k = pilot;
+    while k <= released {
+        let o = wvbi_core::stats::BootstrapOptions {
+            min_records: k,
+            max_records: Some(k),
+            ..Default::default()
+        };
+        let p = &wvbi_core::stats::bootstrap(&vc[..k], seed, &o)
+            .expect("bootstrap")
+            .points[0];
+        let Some(w) = p.w95_normalised else {
+            break; // mean 0 after the pilot: unsafe at every speed
+        };
+        let need = wvbi_core::stats::records_needed(k, w, target, Default::default())
+            .expect("records needed");
+        released = released.max(need.min(max));
+        if k == released {
+            break;
+        }
+        k += 1;
+    }
+    released
+}
+
+/// An adaptive quick campaign: its records are a prefix of the fixed-N campaign's (every row equals the
+/// fixture's), and each scenario stops exactly where the rule, applied by hand to the fixture's V_c,
+/// says.
+#[test]
+fn adaptive_quick_campaign_stops_each_scenario_at_its_need() {
+    let (pilot, target, max) = (3usize, 0.25, 8usize);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let records = format!("{{ pilot = {pilot}, target_w95 = {target}, max = {max} }}");
+    let db = quick_campaign_matches(dir.path(), Some(&records));
+    let status: serde_json::Value = serde_json::from_str(&ok(&common::run_in(
+        dir.path(),
+        &["status", "--db", &db, "--json"],
+    )))
+    .expect("status JSON");
+    assert_eq!(status["complete"], true);
+    let fixture_vc = fixture("quick-vc.csv");
+    let mut lines = fixture_vc.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |c: &str| header.iter().position(|h| *h == c).expect(c);
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let mut stages = BTreeMap::new();
+    for sc in status["scenarios"].as_array().expect("scenarios") {
+        let key = |r: &Vec<&str>| {
+            r[col("beta_deg")].parse::<f64>().ok() == sc["beta_deg"].as_f64()
+                && r[col("lane")].parse::<u64>().ok() == sc["lane"].as_u64()
+                && r[col("u3s_m_s")].parse::<f64>().ok() == sc["u3s_m_s"].as_f64()
+                && r[col("vehicle")] == sc["vehicle"].as_str().expect("vehicle")
+        };
+        let mut mine: Vec<(u64, f64)> = rows
+            .iter()
+            .filter(|r| key(r))
+            .map(|r| {
+                (
+                    r[col("record")].parse().expect("record"),
+                    r[col("vc_kmh")].parse().expect("vc_kmh"),
+                )
+            })
+            .collect();
+        mine.sort_by_key(|x| x.0);
+        let vc: Vec<f64> = mine.iter().map(|x| x.1).collect();
+        let seed = wvbi_core::seeds::scenario_seed(
+            20260101,
+            sc["beta_deg"].as_f64().expect("β"),
+            sc["lane"].as_u64().expect("lane") as u32,
+            sc["u3s_m_s"].as_f64().expect("gust"),
+            sc["vehicle"].as_str().expect("vehicle"),
+        );
+        let want = adaptive_released(&vc, seed, pilot, target, max);
+        let a = &sc["adaptive"];
+        assert_eq!(a["released"].as_u64(), Some(want as u64), "{sc}");
+        assert_eq!(sc["records_decided"].as_u64(), Some(want as u64), "{sc}");
+        *stages
+            .entry(a["stage"].as_str().expect("stage").to_string())
+            .or_insert(0) += 1;
+    }
+    // The quick campaign's scenarios cover the rule's outcomes.
+    for stage in ["unsafe_at_every_speed", "under_target", "capped_at_max"] {
+        assert!(
+            stages.contains_key(stage),
+            "{stage} missing from {stages:?}"
+        );
+    }
 }
 
 #[test]

@@ -182,7 +182,9 @@ const RESULT_TABLE_COLUMNS: [&str; 19] = [
     "solver_version",
 ];
 
-const VC_COLUMNS: [&str; 10] = [
+/// The V_c set of each scenario: V_c per record in km/h, m/s and the ladder's unit (`vc_speed` in
+/// `speed_unit`), whether it is censored, the first speed that failed and the mode that failed there.
+const VC_COLUMNS: [&str; 13] = [
     "scenario_id",
     "beta_deg",
     "lane",
@@ -193,6 +195,9 @@ const VC_COLUMNS: [&str; 10] = [
     "vc_m_s",
     "censored",
     "first_accident_kmh",
+    "vc_speed",
+    "speed_unit",
+    "governing",
 ];
 
 const FAILED_COLUMNS: [&str; 10] = [
@@ -294,7 +299,7 @@ async fn stored_campaign(store: &dyn CampaignStore) -> Result<Option<wvbi_core::
     })
 }
 
-fn vc_row(r: &CriticalRecord) -> Vec<Cell> {
+fn vc_row(r: &CriticalRecord, unit: &str) -> Vec<Cell> {
     let mut row = vec![Cell::Int(r.scenario.scenario_id)];
     row.extend(scenario_cells(&r.scenario));
     row.extend([
@@ -303,6 +308,11 @@ fn vc_row(r: &CriticalRecord) -> Vec<Cell> {
         Cell::Float(r.value.m_s),
         Cell::Int(r.value.censored as i64),
         r.value.first_accident_kmh.into(),
+        r.value.speed.into(),
+        Cell::Text(unit.to_string()),
+        r.value
+            .governing
+            .map_or(Cell::Null, |g| Cell::Text(g.as_str().into())),
     ]);
     row
 }
@@ -386,11 +396,20 @@ pub fn results(a: ResultsArgs) -> Result<()> {
             return Ok(());
         }
         if a.vc {
+            let unit = match stored_campaign(&store).await? {
+                Some(c) => c.spec.matrix.as_ref().map_or(String::new(), |m| {
+                    serde_json::to_value(m.speeds.unit)
+                        .ok()
+                        .and_then(|v| v.as_str().map(String::from))
+                        .unwrap_or_default()
+                }),
+                None => String::new(),
+            };
             let rows: Vec<Vec<Cell>> = store
                 .critical_speeds(&filter)
                 .await?
                 .iter()
-                .map(vc_row)
+                .map(|r| vc_row(r, &unit))
                 .collect();
             emit(&VC_COLUMNS, &rows, format);
         } else {

@@ -65,6 +65,26 @@ pub async fn summary(store: &dyn CampaignStore, db: &Path) -> Result<()> {
         d.chains,
         db.display()
     );
+    let s = store.status(wvbi_coordinator::store::now_ms()).await?;
+    let adaptive: Vec<_> = s
+        .scenarios
+        .iter()
+        .filter_map(|sc| sc.adaptive.as_ref())
+        .collect();
+    if !adaptive.is_empty() {
+        let released: u64 = adaptive.iter().map(|a| a.released).sum();
+        let max: u64 = adaptive.iter().map(|a| a.max_records).sum();
+        let flagged = adaptive
+            .iter()
+            .filter(|a| a.stage == "capped_at_max")
+            .count();
+        eprintln!(
+            "adaptive records: {released} of {max} released ({} held back, never run); {flagged} scenarios \
+             need more than max (flagged); per scenario: `wvbi status --db {}`",
+            max - released.min(max),
+            db.display()
+        );
+    }
     Ok(())
 }
 

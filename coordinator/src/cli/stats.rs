@@ -228,8 +228,10 @@ mod tests {
             value: CriticalValue {
                 m_s: kmh / 3.6,
                 kmh,
+                speed: None,
                 censored,
                 first_accident_kmh: None,
+                governing: None,
             },
         }
     }
@@ -455,8 +457,10 @@ mod cwc_tests {
             value: CriticalValue {
                 m_s: kmh / 3.6,
                 kmh,
+                speed: None,
                 censored: false,
                 first_accident_kmh: None,
+                governing: None,
             },
         }
     }

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::Result;
-use wvbi_coordinator::store::{now_ms, CampaignStore, Status};
+use wvbi_coordinator::store::{now_ms, AdaptiveRow, CampaignStore, Status};
 
 use super::db::{find_db, open, runtime};
 use super::output::bytes;
@@ -47,6 +47,51 @@ pub fn status(a: StatusArgs) -> Result<()> {
     })
 }
 
+/// An adaptive scenario's stage as people read it.
+fn stage_text(a: &AdaptiveRow) -> String {
+    match a.stage.as_str() {
+        "pilot" => "pilot running".into(),
+        "growing" => format!("growing: needs {}", a.need.unwrap_or(a.released)),
+        "unsafe_at_every_speed" => "stopped: unsafe at every speed (mean V_c 0)".into(),
+        "under_target" => "stopped at the pilot: under target".into(),
+        "reached_need" => format!("done: needed {}", a.need.unwrap_or(a.released)),
+        "capped_at_max" => format!(
+            "FLAGGED: needs {} > max {}",
+            a.need.unwrap_or(a.released),
+            a.max_records
+        ),
+        other => other.into(),
+    }
+}
+
+/// Records and simulations an adaptive campaign saves against the fixed-N design (every scenario
+/// running `max` records). Records not run have no ladder: their simulations are estimated with the
+/// scenario's decided ladders' mean length, and said to be an estimate.
+fn saving_line(s: &Status) -> String {
+    let (mut released, mut max, mut saved_jobs) = (0u64, 0u64, 0.0f64);
+    let mut settled = true;
+    for sc in &s.scenarios {
+        let Some(a) = &sc.adaptive else { continue };
+        released += a.released;
+        max += a.max_records;
+        settled &= !matches!(a.stage.as_str(), "pilot" | "growing");
+        if sc.records_decided > 0 {
+            let per_record = sc.jobs_done as f64 / sc.records_decided as f64;
+            saved_jobs += a.max_records.saturating_sub(a.released) as f64 * per_record;
+        }
+    }
+    let share = if max > 0 {
+        100.0 * (max - released.min(max)) as f64 / max as f64
+    } else {
+        0.0
+    };
+    format!(
+        "  adaptive: {released} of {max} records released ({share:.0} % fewer than the fixed-N design); \
+         ≈ {saved_jobs:.0} simulations saved (the records not run at their scenario's mean ladder length){}",
+        if settled { "" } else { "; so far" }
+    )
+}
+
 /// The status as people read it.
 fn text(db: &Path, s: &Status) -> String {
     let mut o = String::new();
@@ -58,8 +103,16 @@ fn text(db: &Path, s: &Status) -> String {
     }
     let j = &s.jobs;
     p!("{} ({})", s.campaign, db.display());
+    let held = if s.jobs_held > 0 {
+        format!(
+            " ({} of them held back by the adaptive design)",
+            s.jobs_held
+        )
+    } else {
+        String::new()
+    };
     p!(
-        "  jobs: {} done, {} leased, {} ready, {} waiting, {} skipped, {} failed",
+        "  jobs: {} done, {} leased, {} ready, {} waiting{held}, {} skipped, {} failed",
         j.done,
         j.leased,
         j.ready,
@@ -78,8 +131,17 @@ fn text(db: &Path, s: &Status) -> String {
             None => p!("  rate: no results in the last minute"),
         }
     }
+    let adaptive = s.scenarios.iter().any(|sc| sc.adaptive.is_some());
+    let extra = if adaptive {
+        format!(
+            " {:>8} {:>10} {:>11} {}",
+            "released", "mean Vc", "Ŵ95/target", "stage"
+        )
+    } else {
+        String::new()
+    };
     p!(
-        "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}",
+        "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}{extra}",
         "β (°)",
         "lane",
         "U3s",
@@ -90,17 +152,33 @@ fn text(db: &Path, s: &Status) -> String {
         "failed"
     );
     for sc in &s.scenarios {
+        let extra = match &sc.adaptive {
+            Some(a) => format!(
+                " {:>8} {:>10} {:>11} {}",
+                format!("{}/{}", a.released, a.max_records),
+                a.mean_vc_kmh.map_or("–".into(), |m| format!("{m:.1} km/h")),
+                match a.w95_normalised {
+                    Some(w) => format!("{w:.3}/{}", a.target_w95),
+                    None => format!("–/{}", a.target_w95),
+                },
+                stage_text(a)
+            ),
+            None => String::new(),
+        };
         p!(
-            "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}",
+            "  {:>7} {:>4} {:>7} {:<12} {:>15} {:>9} {:>5} {:>6}{extra}",
             serde_json::json!(sc.beta_deg).to_string(),
             sc.lane,
             serde_json::json!(sc.u3s_m_s).to_string(),
             sc.vehicle,
             format!("{}/{}", sc.records_decided, sc.records),
             sc.jobs_done,
-            sc.jobs_open,
+            sc.jobs_open - sc.jobs_held.min(sc.jobs_open),
             sc.jobs_failed
         );
+    }
+    if adaptive {
+        p!("{}", saving_line(s));
     }
     if s.solver_versions.len() > 1 {
         let v: Vec<String> = s

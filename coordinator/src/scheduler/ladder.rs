@@ -27,6 +27,10 @@ impl Scheduler {
         self.drop_deadline(job);
         self.set(job, JobState::Done { eta_g });
         self.advance_ladder(job.chain);
+        if self.adaptive.is_some() && self.critical.contains_key(&job.chain) {
+            let sc = self.chains[job.chain as usize].0;
+            self.adaptive_step(sc);
+        }
         ReportOutcome::Accepted
     }
 
@@ -49,7 +53,8 @@ impl Scheduler {
                 Some(_) => {}
                 None => {
                     all_known = false;
-                    if self.policy.stop_at_first_accident {
+                    let (sc, r) = self.chains[chain as usize];
+                    if self.policy.stop_at_first_accident && !self.is_held(sc, r) {
                         if let Some(JobState::Waiting) = self.job(JobKey { chain, speed: sp }) {
                             let k = JobKey { chain, speed: sp };
                             let attempts = self.restored_attempts.get(&k).copied().unwrap_or(0);

@@ -16,6 +16,7 @@
 //! - `restore.rs`: rebuilding the state from the store, and the journal of changes to persist.
 //! - `state.rs`: jobs, their states and store codes, counts, settings.
 
+mod adaptive;
 mod ladder;
 mod lease;
 pub mod order;
@@ -25,6 +26,7 @@ mod state;
 
 use std::collections::{BTreeSet, HashMap};
 
+pub use adaptive::{AdaptivePlan, AdaptiveStage, AdaptiveStatus};
 pub use ready::{MAX_RECORDS, MAX_SCENARIOS, MAX_SPEEDS};
 pub use state::{
     CriticalSpeed, JobKey, JobState, Lease, LeaseOrder, Millis, Policy, ReportOutcome, StateCounts,
@@ -56,6 +58,8 @@ pub struct Scheduler {
     changed_chains: Vec<u32>,
     /// Attempts of waiting jobs while [`Scheduler::restore`] walks the ladders.
     restored_attempts: HashMap<JobKey, u32>,
+    /// The adaptive records design, if the campaign has one (`adaptive.rs`).
+    adaptive: Option<adaptive::Adaptive>,
 }
 
 impl Scheduler {
@@ -65,6 +69,28 @@ impl Scheduler {
     /// Panics beyond [`MAX_SCENARIOS`] scenarios or [`MAX_SPEEDS`] speeds (the store refuses such
     /// campaigns first).
     pub fn new(policy: Policy, wind_group: Vec<u32>, quota: Vec<u64>, speeds: u16) -> Self {
+        Self::with_plan(policy, wind_group, quota, speeds, None)
+    }
+
+    /// [`Scheduler::new`] with an adaptive records design: each scenario's records beyond its pilot
+    /// are held until the estimates release them (`adaptive.rs`).
+    pub fn new_adaptive(
+        policy: Policy,
+        wind_group: Vec<u32>,
+        quota: Vec<u64>,
+        speeds: u16,
+        plan: AdaptivePlan,
+    ) -> Self {
+        Self::with_plan(policy, wind_group, quota, speeds, Some(plan))
+    }
+
+    fn with_plan(
+        policy: Policy,
+        wind_group: Vec<u32>,
+        quota: Vec<u64>,
+        speeds: u16,
+        plan: Option<AdaptivePlan>,
+    ) -> Self {
         assert!(
             wind_group.len() < MAX_SCENARIOS && (speeds as usize) < MAX_SPEEDS,
             "the scheduler takes fewer than {MAX_SCENARIOS} scenarios and {MAX_SPEEDS} speeds"
@@ -84,6 +110,7 @@ impl Scheduler {
             changed_jobs: Vec::new(),
             changed_chains: Vec::new(),
             restored_attempts: HashMap::new(),
+            adaptive: plan.map(|p| adaptive::Adaptive::new(p, quota.len())),
         };
         for (sc, q) in quota.into_iter().enumerate() {
             s.grow_quota(sc as u32, q);
@@ -99,8 +126,14 @@ impl Scheduler {
             let chain = self.chains.len() as u32;
             self.chains.push((sc, r));
             self.chain_of.insert((sc, r), chain);
+            let held = self.is_held(sc, r);
+            if held {
+                if let Some(a) = self.adaptive.as_mut() {
+                    a.held_chains += 1;
+                }
+            }
             for sp in 0..self.speeds {
-                let released = sp == 0 || !self.policy.stop_at_first_accident;
+                let released = !held && (sp == 0 || !self.policy.stop_at_first_accident);
                 let st = if released {
                     JobState::Ready { attempts: 0 }
                 } else {
@@ -177,9 +210,9 @@ impl Scheduler {
         self.counts
     }
 
-    /// Whether nothing is left to run.
+    /// Whether nothing is left to run (jobs an adaptive design holds back do not run).
     pub fn finished(&self) -> bool {
-        self.counts.open() == 0
+        self.counts.open() == self.held_jobs()
     }
 }
 

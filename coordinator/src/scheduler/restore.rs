@@ -17,8 +17,21 @@ impl Scheduler {
         chains: &[(u32, u64)],
         known: impl IntoIterator<Item = (JobKey, JobState)>,
     ) -> Self {
+        Self::restore_adaptive(policy, wind_group, speeds, chains, known, None)
+    }
+
+    /// [`Scheduler::restore`] of a campaign with an adaptive records design: every scenario's decided
+    /// prefix is walked again, so the released records are those the running scheduler had released.
+    pub fn restore_adaptive(
+        policy: Policy,
+        wind_group: Vec<u32>,
+        speeds: u16,
+        chains: &[(u32, u64)],
+        known: impl IntoIterator<Item = (JobKey, JobState)>,
+        plan: Option<super::AdaptivePlan>,
+    ) -> Self {
         let n_sc = wind_group.len();
-        let mut s = Scheduler::new(policy, wind_group, vec![0; n_sc], speeds);
+        let mut s = Scheduler::with_plan(policy, wind_group, vec![0; n_sc], speeds, plan);
         s.jobs.reserve_exact(chains.len() * speeds as usize);
         for (i, &(sc, r)) in chains.iter().enumerate() {
             s.chains.push((sc, r));
@@ -34,8 +47,10 @@ impl Scheduler {
                 );
             }
         }
+        let mut touched = Vec::new();
         for (k, st) in known {
             if (k.chain as usize) < chains.len() && k.speed < speeds {
+                touched.push(chains[k.chain as usize]);
                 let st = match st {
                     JobState::Done { .. } | JobState::Failed { .. } => st,
                     JobState::Ready { attempts }
@@ -47,7 +62,16 @@ impl Scheduler {
                 s.set(k, st);
             }
         }
+        s.adaptive_restore_releases(&touched);
+        if let Some(a) = s.adaptive.as_mut() {
+            a.held_chains = chains
+                .iter()
+                .filter(|(sc, r)| *r >= a.scenarios[*sc as usize].released)
+                .count();
+        }
         for chain in 0..chains.len() as u32 {
+            let (sc, r) = chains[chain as usize];
+            let held = s.is_held(sc, r);
             for sp in 0..speeds {
                 let k = JobKey { chain, speed: sp };
                 // Without early stopping every open rung is ready; with it, the walk below releases one.
@@ -57,7 +81,13 @@ impl Scheduler {
                     _ => None,
                 };
                 if let Some(attempts) = attempts {
-                    if !policy.stop_at_first_accident {
+                    if held {
+                        // Held back by the adaptive design: keep the attempts for its release.
+                        s.set(k, JobState::Waiting);
+                        if attempts > 0 {
+                            s.restored_attempts.insert(k, attempts);
+                        }
+                    } else if !policy.stop_at_first_accident {
                         s.set(k, JobState::Ready { attempts });
                         s.push_ready(k);
                     } else if attempts > 0 {
@@ -68,6 +98,9 @@ impl Scheduler {
                 }
             }
             s.advance_ladder(chain);
+        }
+        for sc in 0..n_sc as u32 {
+            s.adaptive_step(sc);
         }
         s.restored_attempts.clear();
         s

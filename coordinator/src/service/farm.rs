@@ -7,8 +7,10 @@ use wvbi_core::seeds::milli;
 use wvbi_core::solver::AssessWindow;
 use wvbi_proto::v1 as pb;
 
-use crate::scheduler::{CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
-use crate::store::{CriticalRow, CriticalValue, JobUpdate, Loaded, StateKind, WriteSet};
+use crate::scheduler::{AdaptivePlan, CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
+use crate::store::{
+    AdaptiveRow, CriticalRow, CriticalValue, Governing, JobUpdate, Loaded, StateKind, WriteSet,
+};
 
 /// What the coordinator knows about a worker in this run.
 #[derive(Debug, Clone)]
@@ -27,6 +29,11 @@ pub struct Farm {
     pub loaded: Loaded,
     /// Job id of (chain, rung): `job_ids[chain * speeds + rung]`.
     job_ids: Vec<u32>,
+    /// The governing mode of each job's assessed η_G, once it has a result: `modes[chain * speeds +
+    /// rung]` (the mode of a V_c is that of its first accident).
+    modes: Vec<Option<Governing>>,
+    /// The adaptive design (`matrix.records = { … }`), for the rows the store keeps.
+    adaptive: Option<wvbi_core::config::AdaptiveRecords>,
     /// Wind-record group id of (group angle mdeg, U_3s mm/s).
     pub(super) group_of: HashMap<(i64, i64), u32>,
     pub workers: HashMap<u64, WorkerInfo>,
@@ -59,6 +66,16 @@ fn restored_state(
 impl Farm {
     /// Builds the state from a loaded store; the ladders follow the `assess` reading of the results.
     pub fn new(loaded: Loaded, policy: Policy, assess: AssessWindow) -> Farm {
+        Self::with_adaptive(loaded, policy, assess, None)
+    }
+
+    /// [`Farm::new`] for a campaign with an adaptive records design (`plan`).
+    pub fn with_adaptive(
+        loaded: Loaded,
+        policy: Policy,
+        assess: AssessWindow,
+        plan: Option<AdaptivePlan>,
+    ) -> Farm {
         let mut group_of = HashMap::new();
         let wind_group: Vec<u32> = loaded
             .scenarios
@@ -79,22 +96,28 @@ impl Farm {
         for (i, &(chain, rung)) in loaded.jobs.iter().enumerate() {
             job_ids[chain as usize * speeds as usize + rung as usize] = i as u32 + 1;
         }
+        let mut modes = vec![None; job_ids.len()];
         let known: Vec<(JobKey, JobState)> = loaded
             .known
             .iter()
             .filter_map(|k| {
                 let (chain, rung) = *loaded.jobs.get(k.id as usize - 1)?;
+                modes[chain as usize * speeds as usize + rung as usize] =
+                    k.assessed_governing(assess);
                 let eta = k.assessed_eta_g(assess);
                 let st = restored_state(k.status, k.attempts, k.last_error.as_deref(), eta);
                 Some((JobKey { chain, speed: rung }, st))
             })
             .collect();
-        let sched = Scheduler::restore(policy, wind_group, speeds, &chains, known);
+        let adaptive = plan.as_ref().map(|p| p.rule);
+        let sched = Scheduler::restore_adaptive(policy, wind_group, speeds, &chains, known, plan);
         let next_worker = loaded.max_worker_id + 1;
         let mut farm = Farm {
             sched,
             loaded,
             job_ids,
+            modes,
+            adaptive,
             group_of,
             workers: Default::default(),
             next_worker,
@@ -126,10 +149,13 @@ impl Farm {
                 match (now, stored) {
                     (None, None) => false,
                     (Some(_), None) | (None, Some(_)) => true,
-                    (Some(CriticalSpeed::Censored), Some((_, censored))) => !censored,
-                    (Some(CriticalSpeed::Found(r)), Some((v, censored))) => {
+                    (Some(CriticalSpeed::Censored), Some((_, censored, _))) => !censored,
+                    (Some(cs @ CriticalSpeed::Found(r)), Some((v, censored, mode))) => {
                         let m_s = r.map_or(0.0, |r| self.loaded.speeds[r as usize].1.m_s);
-                        *censored || m_s.to_bits() != v.to_bits()
+                        // A row stored before the store kept the mode gets it now.
+                        *censored
+                            || m_s.to_bits() != v.to_bits()
+                            || *mode != self.first_accident_mode(*c, cs)
                     }
                 }
             })
@@ -154,29 +180,57 @@ impl Farm {
         Some(JobKey { chain, speed })
     }
 
+    /// The governing mode of a chain's first accident (none when censored or unknown).
+    fn first_accident_mode(&self, chain: u32, c: CriticalSpeed) -> Option<Governing> {
+        let rung = match c {
+            CriticalSpeed::Found(Some(r)) => r as usize + 1,
+            CriticalSpeed::Found(None) => 0,
+            CriticalSpeed::Censored => return None,
+        };
+        self.modes
+            .get(chain as usize * self.speeds() + rung)
+            .copied()
+            .flatten()
+    }
+
+    /// Records the governing mode of a job's assessed result (call when it is accepted).
+    pub fn set_mode(&mut self, k: JobKey, mode: Option<Governing>) {
+        let i = k.chain as usize * self.speeds() + k.speed as usize;
+        if let Some(m) = self.modes.get_mut(i) {
+            *m = mode;
+        }
+    }
+
     /// The stored form of a chain's critical speed.
-    fn critical_value(&self, c: CriticalSpeed) -> CriticalValue {
+    fn critical_value(&self, chain: u32, c: CriticalSpeed) -> CriticalValue {
         let sp = &self.loaded.speeds;
+        let governing = self.first_accident_mode(chain, c);
         match c {
             CriticalSpeed::Found(Some(r)) => CriticalValue {
                 m_s: sp[r as usize].1.m_s,
                 kmh: sp[r as usize].1.kmh,
+                speed: Some(sp[r as usize].1.value),
                 censored: false,
                 first_accident_kmh: sp.get(r as usize + 1).map(|s| s.1.kmh),
+                governing,
             },
             CriticalSpeed::Found(None) => CriticalValue {
                 m_s: 0.0,
                 kmh: 0.0,
+                speed: Some(0.0),
                 censored: false,
                 first_accident_kmh: sp.first().map(|s| s.1.kmh),
+                governing,
             },
             CriticalSpeed::Censored => {
                 let top = sp[sp.len() - 1].1;
                 CriticalValue {
                     m_s: top.m_s,
                     kmh: top.kmh,
+                    speed: Some(top.value),
                     censored: true,
                     first_accident_kmh: None,
+                    governing: None,
                 }
             }
         }
@@ -217,11 +271,28 @@ impl Farm {
             let value = self
                 .sched
                 .critical_speed(chain)
-                .map(|c| self.critical_value(c));
+                .map(|c| self.critical_value(chain, c));
             w.critical.push(CriticalRow {
                 chain_id: chain as u64 + 1,
                 value,
             });
+        }
+        if let Some(rule) = self.adaptive {
+            for sc in self.sched.drain_adaptive() {
+                if let Some(a) = self.sched.adaptive_status(sc) {
+                    w.adaptive.push(AdaptiveRow {
+                        scenario_id: self.loaded.scenarios[sc as usize].id,
+                        released: a.released,
+                        evaluated: a.evaluated,
+                        mean_vc_kmh: a.mean_vc_kmh,
+                        w95_normalised: a.w95_normalised,
+                        need: a.need,
+                        target_w95: rule.target_w95,
+                        max_records: rule.max,
+                        stage: a.stage.as_str().to_string(),
+                    });
+                }
+            }
         }
     }
 

@@ -74,6 +74,14 @@ impl Service {
             AssessWindow::Deck => deck_eta[3],
             AssessWindow::Crossing => eta[3],
         };
+        let assessed_mode = match f.assess {
+            AssessWindow::Deck => deck_governing,
+            AssessWindow::Crossing => governing,
+        };
+        // The mode is known before the ladder decides, so a V_c decided by this result carries it.
+        if !matches!(f.sched.state(k), Some(JobState::Done { .. })) {
+            f.set_mode(k, assessed_mode);
+        }
         match f.sched.complete(k, assessed.map_or(0.0, |m| m.value)) {
             ReportOutcome::Accepted => {
                 let ch = f.loaded.chains[k.chain as usize];

@@ -175,6 +175,35 @@ pub fn policy_of(campaign: &Campaign) -> Policy {
     }
 }
 
+/// The scheduler's form of a campaign's adaptive records design, if it has one: the ladder's speeds as
+/// the store keeps V_c (km/h) and each stored scenario's bootstrap seed (the one `wvbi results --stats`
+/// uses, so that the estimates and the query agree).
+pub fn adaptive_plan(
+    campaign: &Campaign,
+    loaded: &Loaded,
+) -> Option<crate::scheduler::AdaptivePlan> {
+    let rule = *campaign.spec.matrix.as_ref()?.records.adaptive()?;
+    Some(crate::scheduler::AdaptivePlan {
+        rule,
+        speeds_kmh: loaded.speeds.iter().map(|s| s.1.kmh).collect(),
+        seeds: loaded
+            .scenarios
+            .iter()
+            .map(|s| {
+                let r = &s.row;
+                wvbi_core::seeds::scenario_seed(
+                    campaign.spec.seed,
+                    r.beta_deg,
+                    r.lane,
+                    r.u3s,
+                    &r.vehicle,
+                )
+            })
+            .collect(),
+        replicates: wvbi_core::stats::BootstrapOptions::default().replicates,
+    })
+}
+
 /// Checks everything a coordinator needs of a campaign before any store is opened or created, so that a
 /// bad campaign writes nothing: it builds, its matrix expands, its modal model builds (workers build it
 /// from the same files).
@@ -278,7 +307,8 @@ impl CoordinatorBuilder {
             .build()
             .map_err(|e| ServiceError::Campaign(e.to_string()))?;
         let campaign_name = campaign.spec.name.clone();
-        let mut farm = Farm::new(loaded, policy, campaign.spec.solver.assess);
+        let plan = adaptive_plan(&campaign, &loaded);
+        let mut farm = Farm::with_adaptive(loaded, policy, campaign.spec.solver.assess, plan);
         // Persist what the restore changed (void leases of a previous run, re-derived rungs).
         let mut w = WriteSet::default();
         farm.drain(&mut w);

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use wvbi_core::config::matrix::{MatrixSpec, SpeedUnit};
+use wvbi_core::config::matrix::{MatrixSpec, Records, SpeedUnit};
 use wvbi_core::config::{Campaign, CampaignSources};
 use wvbi_core::seeds::milli;
 use wvbi_core::wind::WindGroup;
@@ -67,7 +67,7 @@ pub fn expand(c: &Campaign) -> Result<Expanded, StoreError> {
     use crate::scheduler::{MAX_RECORDS, MAX_SCENARIOS, MAX_SPEEDS};
     if out.len() >= MAX_SCENARIOS
         || m.speeds.values().len() >= MAX_SPEEDS
-        || m.records >= MAX_RECORDS
+        || m.records.quota() >= MAX_RECORDS
     {
         return Err(refuse(
             c,
@@ -76,7 +76,7 @@ pub fn expand(c: &Campaign) -> Result<Expanded, StoreError> {
                  {MAX_SPEEDS} and {MAX_RECORDS})",
                 out.len(),
                 m.speeds.values().len(),
-                m.records
+                m.records.quota()
             ),
         ));
     }
@@ -94,7 +94,7 @@ pub fn expand(c: &Campaign) -> Result<Expanded, StoreError> {
     Ok(Expanded {
         scenarios: out,
         speeds,
-        records: m.records,
+        records: m.records.quota(),
         unit: unit_name(m),
     })
 }
@@ -294,13 +294,51 @@ fn compare_matrices(
             }
         }
     }
-    if y.records < x.records {
+    compare_records(&x.records, &y.records, added, refused);
+}
+
+/// Records may be added: a fixed number may grow, an adaptive design's `max` may grow, and its pilot,
+/// target and rule may change (records already run are kept); a design may turn from fixed to adaptive
+/// or back if the store's quota does not shrink.
+fn compare_records(x: &Records, y: &Records, added: &mut Vec<String>, refused: &mut Vec<String>) {
+    let (qx, qy) = (x.quota(), y.quota());
+    let field = if y.adaptive().is_some() {
+        "matrix.records.max"
+    } else {
+        "matrix.records"
+    };
+    if qy < qx {
         refused.push(format!(
-            "matrix.records: {} → {} (records can only be added)",
-            x.records, y.records
+            "{field}: {qx} → {qy} (records can only be added; the store holds {qx} per scenario)"
         ));
-    } else if y.records > x.records {
-        added.push(format!("records {} → {}", x.records, y.records));
+    } else if qy > qx {
+        added.push(format!("records {qx} → {qy}"));
+    }
+    match (x.adaptive(), y.adaptive()) {
+        (None, None) => {}
+        (Some(a), Some(b)) => {
+            let mut what = Vec::new();
+            if a.pilot != b.pilot {
+                what.push(format!("pilot {} → {}", a.pilot, b.pilot));
+            }
+            if a.target_w95.to_bits() != b.target_w95.to_bits() {
+                what.push(format!("target Ŵ95 {} → {}", a.target_w95, b.target_w95));
+            }
+            if a.rule != b.rule {
+                what.push(format!("rule {:?} → {:?}", a.rule, b.rule));
+            }
+            if !what.is_empty() {
+                added.push(format!(
+                    "adaptive records: {} (records already run are kept)",
+                    what.join(", ")
+                ));
+            }
+        }
+        (None, Some(b)) => added.push(format!(
+            "records made adaptive (pilot {}, target Ŵ95 {}, max {})",
+            b.pilot, b.target_w95, b.max
+        )),
+        (Some(_), None) => added.push(format!("records made fixed ({qy})")),
     }
 }
 
@@ -324,6 +362,39 @@ mod tests {
         assert_ne!(a.content_hash(), b.content_hash());
         // A comment changes the hash but not the campaign: comparing finds nothing to refuse.
         assert_eq!(compare(&a, &b).unwrap(), Vec::<String>::new());
+    }
+
+    #[test]
+    fn adaptive_records_may_grow_and_change_target_but_never_shrink() {
+        let with = |records: &str| {
+            let mut c = paper();
+            c.campaign_text = c
+                .campaign_text
+                .replace("records = 100", &format!("records = {records}"));
+            c
+        };
+        let a = with("{ pilot = 10, target_w95 = 0.15, max = 100 }");
+        assert_eq!(compare(&a, &a).unwrap(), Vec::<String>::new());
+        // A larger max adds records; another target or pilot is allowed and said.
+        let added = compare(&a, &with("{ pilot = 10, target_w95 = 0.15, max = 150 }")).unwrap();
+        assert_eq!(added, ["records 100 → 150"]);
+        let added = compare(&a, &with("{ pilot = 12, target_w95 = 0.1, max = 100 }")).unwrap();
+        assert!(
+            added.len() == 1 && added[0].contains("target Ŵ95 0.15 → 0.1"),
+            "{added:?}"
+        );
+        // Fixed to adaptive and back, with the quota kept.
+        let added = compare(&paper(), &a).unwrap();
+        assert!(added[0].starts_with("records made adaptive"), "{added:?}");
+        let added = compare(&a, &with("100")).unwrap();
+        assert_eq!(added, ["records made fixed (100)"]);
+        // A smaller max would drop records the store holds.
+        let err = compare(&a, &with("{ pilot = 10, target_w95 = 0.15, max = 50 }"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("matrix.records.max: 100 → 50"), "{err}");
+        let err = compare(&a, &with("30")).unwrap_err().to_string();
+        assert!(err.contains("matrix.records: 100 → 30"), "{err}");
     }
 
     #[test]

@@ -49,6 +49,8 @@ struct Tables {
     /// By job id: the result and when it was reported.
     results: BTreeMap<u64, (ResultRow, i64)>,
     critical: BTreeMap<u64, CriticalValue>,
+    /// By scenario id: the adaptive design's state.
+    adaptive: BTreeMap<i64, AdaptiveRow>,
     /// By id: the worker, when it was last seen, its results.
     workers: BTreeMap<u64, (WorkerRow, i64, u64)>,
     requests: Vec<MemRequest>,
@@ -112,6 +114,14 @@ impl Tables {
                 )));
             }
         }
+        for a in &w.adaptive {
+            if a.scenario_id < 1 || a.scenario_id > self.scenarios.len() as i64 {
+                return Err(StoreError::Corrupt(format!(
+                    "adaptive state of unknown scenario {}",
+                    a.scenario_id
+                )));
+            }
+        }
         for c in &w.critical {
             if c.chain_id == 0 || c.chain_id > self.chains.len() as u64 {
                 return Err(StoreError::Corrupt(format!(
@@ -161,6 +171,9 @@ impl Tables {
                     self.critical.remove(&c.chain_id);
                 }
             }
+        }
+        for a in &w.adaptive {
+            self.adaptive.insert(a.scenario_id, a.clone());
         }
         for s in &w.seen {
             if let Some(wr) = self.workers.get_mut(&s.id) {
@@ -315,6 +328,8 @@ impl Tables {
                         .results
                         .get(&id)
                         .and_then(|r| r.0.deck_eta[3].map(|m| m.value)),
+                    governing: self.results.get(&id).and_then(|r| r.0.governing),
+                    deck_governing: self.results.get(&id).and_then(|r| r.0.deck_governing),
                 }
             })
             .collect();
@@ -336,7 +351,7 @@ impl Tables {
             critical: self
                 .critical
                 .iter()
-                .map(|(c, v)| ((*c - 1) as u32, (v.m_s, v.censored)))
+                .map(|(c, v)| ((*c - 1) as u32, (v.m_s, v.censored, v.governing)))
                 .collect(),
             known,
             max_worker_id: self.workers.keys().next_back().copied().unwrap_or(0),
@@ -373,6 +388,10 @@ impl Tables {
                 jobs_done: 0,
                 jobs_open: 0,
                 jobs_failed: 0,
+                adaptive: self.adaptive.get(&s.id).cloned(),
+                jobs_held: self.adaptive.get(&s.id).map_or(0, |a| {
+                    s.records.saturating_sub(a.released) * self.speeds.len() as u64
+                }),
             })
             .collect();
         for c in self.critical.keys() {

@@ -507,9 +507,19 @@ impl CampaignStore for SqliteStore {
 
     async fn critical_speeds(&self, f: &Filter) -> Result<Vec<CriticalRecord>, StoreError> {
         let sc = self.scenario_ids(f).await?;
-        let rows: Vec<(i64, i64, f64, f64, bool, Option<f64>)> = sqlx::query_as(
-            "SELECT c.scenario_id, c.record, v.vc_kmh, v.vc_m_s, v.censored, v.first_accident_kmh \
-             FROM critical_speeds v JOIN chains c ON c.id = v.chain_id ORDER BY c.scenario_id, c.record",
+        type Row = (
+            i64,
+            i64,
+            f64,
+            f64,
+            bool,
+            Option<f64>,
+            Option<f64>,
+            Option<String>,
+        );
+        let rows: Vec<Row> = sqlx::query_as(
+            "SELECT c.scenario_id, c.record, v.vc_kmh, v.vc_m_s, v.censored, v.first_accident_kmh, v.vc_speed, \
+             v.governing FROM critical_speeds v JOIN chains c ON c.id = v.chain_id ORDER BY c.scenario_id, c.record",
         )
         .fetch_all(&self.pool)
         .await?;
@@ -526,29 +536,30 @@ impl CampaignStore for SqliteStore {
             .into_iter()
             .collect(),
         };
-        Ok(rows
-            .into_iter()
-            .filter_map(|(s, record, kmh, m_s, censored, first)| {
-                let (_, key) = sc.get(&s)?;
-                if mixed.contains(&(s, record)) {
-                    return None;
-                }
-                let record = record as u64;
-                if f.record.is_some_and(|x| x != record) {
-                    return None;
-                }
-                Some(CriticalRecord {
-                    scenario: key.clone(),
-                    record,
-                    value: CriticalValue {
-                        m_s,
-                        kmh,
-                        censored,
-                        first_accident_kmh: first,
-                    },
-                })
-            })
-            .collect())
+        let mut out = Vec::with_capacity(rows.len());
+        for (s, record, kmh, m_s, censored, first, speed, mode) in rows {
+            let Some((_, key)) = sc.get(&s) else { continue };
+            if mixed.contains(&(s, record)) {
+                continue;
+            }
+            let record = record as u64;
+            if f.record.is_some_and(|x| x != record) {
+                continue;
+            }
+            out.push(CriticalRecord {
+                scenario: key.clone(),
+                record,
+                value: CriticalValue {
+                    m_s,
+                    kmh,
+                    speed,
+                    censored,
+                    first_accident_kmh: first,
+                    governing: mode.as_deref().map(Governing::parse).transpose()?,
+                },
+            });
+        }
+        Ok(out)
     }
 
     async fn failed(&self) -> Result<Vec<FailedJob>, StoreError> {

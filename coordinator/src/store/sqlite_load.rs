@@ -111,16 +111,17 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
     let (jobs, job_states) = jobs(s, &rung).await?;
     let mut critical = HashMap::new();
     {
-        let mut rows = sqlx::query_as::<_, (i64, f64, bool)>(
-            "SELECT chain_id, vc_m_s, censored FROM critical_speeds",
+        let mut rows = sqlx::query_as::<_, (i64, f64, bool, Option<String>)>(
+            "SELECT chain_id, vc_m_s, censored, governing FROM critical_speeds",
         )
         .fetch(s.pool());
-        while let Some((chain, v, censored)) = rows.try_next().await? {
-            critical.insert((chain - 1) as u32, (v, censored));
+        while let Some((chain, v, censored, mode)) = rows.try_next().await? {
+            let mode = mode.as_deref().map(Governing::parse).transpose()?;
+            critical.insert((chain - 1) as u32, (v, censored, mode));
         }
     }
     let rows = sqlx::query(
-        "SELECT j.id, j.state, j.attempts, j.last_error, r.eta_g, r.deck_eta_g FROM jobs j \
+        "SELECT j.id, j.state, j.attempts, j.last_error, r.eta_g, r.deck_eta_g, r.governing, r.deck_governing FROM jobs j \
          LEFT JOIN results r ON r.job_id = j.id WHERE j.attempts > 0 OR j.state IN ('done', 'failed')",
     )
     .fetch_all(s.pool())
@@ -135,6 +136,16 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
                 last_error: r.get(3),
                 eta_g: r.get(4),
                 deck_eta_g: r.get(5),
+                governing: r
+                    .get::<Option<String>, _>(6)
+                    .as_deref()
+                    .map(Governing::parse)
+                    .transpose()?,
+                deck_governing: r
+                    .get::<Option<String>, _>(7)
+                    .as_deref()
+                    .map(Governing::parse)
+                    .transpose()?,
             })
         })
         .collect::<Result<Vec<_>, StoreError>>()?;
@@ -174,8 +185,10 @@ pub(super) async fn status(s: &SqliteStore, now: i64) -> Result<Status, StoreErr
            (SELECT count(*) FROM critical_speeds v JOIN chains c ON c.id = v.chain_id WHERE c.scenario_id = s.id), \
            (SELECT count(*) FROM jobs j JOIN chains c ON c.id = j.chain_id WHERE c.scenario_id = s.id AND j.state = 'done'), \
            (SELECT count(*) FROM jobs j JOIN chains c ON c.id = j.chain_id WHERE c.scenario_id = s.id AND j.state IN ('waiting','ready','leased')), \
-           (SELECT count(*) FROM jobs j JOIN chains c ON c.id = j.chain_id WHERE c.scenario_id = s.id AND j.state = 'failed') \
-         FROM scenarios s ORDER BY s.id",
+           (SELECT count(*) FROM jobs j JOIN chains c ON c.id = j.chain_id WHERE c.scenario_id = s.id AND j.state = 'failed'), \
+           a.released, a.evaluated, a.mean_vc_kmh, a.w95_normalised, a.need, a.target_w95, a.max_records, a.stage, \
+           (SELECT count(*) FROM speeds) \
+         FROM scenarios s LEFT JOIN adaptive_scenarios a ON a.scenario_id = s.id ORDER BY s.id",
     )
     .fetch_all(s.pool())
     .await?;
@@ -192,6 +205,21 @@ pub(super) async fn status(s: &SqliteStore, now: i64) -> Result<Status, StoreErr
             jobs_done: r.get::<i64, _>(7) as u64,
             jobs_open: r.get::<i64, _>(8) as u64,
             jobs_failed: r.get::<i64, _>(9) as u64,
+            adaptive: r.get::<Option<i64>, _>(10).map(|released| AdaptiveRow {
+                scenario_id: r.get(0),
+                released: released as u64,
+                evaluated: r.get::<i64, _>(11) as u64,
+                mean_vc_kmh: r.get(12),
+                w95_normalised: r.get(13),
+                need: r.get::<Option<i64>, _>(14).map(|n| n as u64),
+                target_w95: r.get(15),
+                max_records: r.get::<i64, _>(16) as u64,
+                stage: r.get(17),
+            }),
+            jobs_held: r.get::<Option<i64>, _>(10).map_or(0, |released| {
+                let records = r.get::<i64, _>(5);
+                (records - released).max(0) as u64 * r.get::<i64, _>(18) as u64
+            }),
         })
         .collect();
     let rows = sqlx::query(

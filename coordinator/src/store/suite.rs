@@ -197,8 +197,10 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
         value: Some(CriticalValue {
             m_s: 0.0,
             kmh: 0.0,
+            speed: Some(0.0),
             censored: false,
             first_accident_kmh: Some(32.18688),
+            governing: Some(Governing::Yawing),
         }),
     });
     w.critical.push(CriticalRow {
@@ -206,8 +208,10 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
         value: Some(CriticalValue {
             m_s: 17.8816,
             kmh: 64.37376,
+            speed: Some(40.0),
             censored: true,
             first_accident_kmh: None,
+            governing: None,
         }),
     });
     w.seen.push(WorkerSeen {
@@ -232,7 +236,16 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
     assert_eq!(l.job_states[3], StateKind::Done);
     assert_eq!(l.job_states[6], StateKind::Failed);
     assert_eq!(l.critical.len(), 1);
-    assert_eq!(l.critical.get(&1), Some(&(0.0, false)));
+    assert_eq!(
+        l.critical.get(&1),
+        Some(&(0.0, false, Some(Governing::Yawing)))
+    );
+    let vc = s.critical_speeds(&Filter::default()).await.expect("V_c");
+    assert_eq!(vc.len(), 1);
+    assert_eq!(
+        (vc[0].value.speed, vc[0].value.governing),
+        (Some(0.0), Some(Governing::Yawing))
+    );
     assert_eq!(l.max_worker_id, 1);
     let known: Vec<_> = l
         .known
@@ -307,6 +320,30 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
     );
     assert_eq!((st.workers.len(), st.workers[0].results), (1, 1));
     assert!(st.results_per_s_last_minute > 0.0 && st.eta_s.is_some());
+    assert_eq!((st.scenarios[0].adaptive.clone(), st.jobs_held), (None, 0));
+    // An adaptive scenario's state: its held records' jobs are counted apart.
+    let row = AdaptiveRow {
+        scenario_id: 1,
+        released: 1,
+        evaluated: 1,
+        mean_vc_kmh: Some(64.0),
+        w95_normalised: Some(0.2),
+        need: Some(3),
+        target_w95: 0.15,
+        max_records: st.scenarios[0].records,
+        stage: "growing".into(),
+    };
+    s.commit(WriteSet {
+        adaptive: vec![row.clone()],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    let st = s.status(now_ms()).await.expect("status");
+    assert_eq!(st.scenarios[0].adaptive.as_ref(), Some(&row));
+    let held = (st.scenarios[0].records - 1) * l.speeds.len() as u64;
+    assert_eq!((st.scenarios[0].jobs_held, st.jobs_held), (held, held));
+    assert_eq!(st.scenarios[1].adaptive, None);
     assert_eq!(
         s.decided().await.expect("decided"),
         Decided {
@@ -375,8 +412,10 @@ pub(super) async fn counts_and_filters_solver_versions(s: &dyn CampaignStore) {
         value: Some(CriticalValue {
             m_s: 17.8816,
             kmh: 64.37376,
+            speed: Some(40.0),
             censored: true,
             first_accident_kmh: None,
+            governing: None,
         }),
     };
     // Chain 1 (jobs 1-3) mixes two versions; chain 2 (jobs 4-6) is all of version 1.

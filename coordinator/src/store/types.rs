@@ -72,6 +72,9 @@ pub struct KnownJob {
     pub eta_g: Option<f64>,
     /// η_G of its result over the deck, if it has one (none in results stored before the deck reading).
     pub deck_eta_g: Option<f64>,
+    /// The governing mode of η_G over the whole crossing, and over the deck.
+    pub governing: Option<Governing>,
+    pub deck_governing: Option<Governing>,
 }
 
 impl KnownJob {
@@ -82,6 +85,15 @@ impl KnownJob {
         match assess {
             AssessWindow::Crossing => self.eta_g,
             AssessWindow::Deck => self.deck_eta_g.or(self.eta_g),
+        }
+    }
+
+    /// The governing mode of the same reading as [`KnownJob::assessed_eta_g`].
+    pub fn assessed_governing(&self, assess: AssessWindow) -> Option<Governing> {
+        match assess {
+            AssessWindow::Crossing => self.governing,
+            AssessWindow::Deck if self.deck_eta_g.is_some() => self.deck_governing,
+            AssessWindow::Deck => self.governing,
         }
     }
 }
@@ -103,8 +115,8 @@ pub struct Loaded {
     pub jobs: Vec<(u32, u16)>,
     /// Per job id − 1: the stored state.
     pub job_states: Vec<StateKind>,
-    /// Stored V_c by chain index: (V_c m/s, censored).
-    pub critical: HashMap<u32, (f64, bool)>,
+    /// Stored V_c by chain index: (V_c m/s, censored, governing mode).
+    pub critical: HashMap<u32, (f64, bool, Option<Governing>)>,
     /// Jobs whose state matters for a restart.
     pub known: Vec<KnownJob>,
     pub max_worker_id: u64,
@@ -198,10 +210,35 @@ impl ResultRow {
 pub struct CriticalValue {
     pub m_s: f64,
     pub kmh: f64,
+    /// In the ladder's own unit (mph for the paper's ladder); `None` in rows the store cannot say.
+    pub speed: Option<f64>,
     /// No speed of the ladder failed: V_c is the top speed, a lower bound.
     pub censored: bool,
     /// The lowest speed that failed, km/h.
     pub first_accident_kmh: Option<f64>,
+    /// The mode of η_G at the first accident (the reading the campaign assesses); `None` when
+    /// censored, or not yet known for a row decided before the store kept it.
+    pub governing: Option<Governing>,
+}
+
+/// One adaptive scenario's state as the store keeps it (docs/physics.md §8.5).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AdaptiveRow {
+    pub scenario_id: i64,
+    /// Records released: 0..released run, the rest are held.
+    pub released: u64,
+    /// Records of the decided prefix the last estimate used.
+    pub evaluated: u64,
+    /// Mean V_c at N_r = evaluated (the bootstrap's mean of replicate means), km/h.
+    pub mean_vc_kmh: Option<f64>,
+    /// Ŵ95 at N_r = evaluated.
+    pub w95_normalised: Option<f64>,
+    /// Records the last estimate asked for (before the cap at `max_records`).
+    pub need: Option<u64>,
+    pub target_w95: f64,
+    pub max_records: u64,
+    /// pilot, growing, unsafe_at_every_speed, under_target, reached_need or capped_at_max.
+    pub stage: String,
 }
 
 /// A chain's V_c, for the store (`value: None`: undecided again, after an extension).
@@ -237,6 +274,8 @@ pub struct WriteSet {
     pub jobs: Vec<JobUpdate>,
     pub results: Vec<ResultRow>,
     pub critical: Vec<CriticalRow>,
+    /// Adaptive scenarios whose state changed.
+    pub adaptive: Vec<AdaptiveRow>,
     pub workers: Vec<WorkerRow>,
     pub seen: Vec<WorkerSeen>,
     /// Requests handled: (id, outcome).
@@ -248,6 +287,7 @@ impl WriteSet {
         self.jobs.is_empty()
             && self.results.is_empty()
             && self.critical.is_empty()
+            && self.adaptive.is_empty()
             && self.workers.is_empty()
             && self.seen.is_empty()
             && self.requests_done.is_empty()
@@ -421,6 +461,10 @@ pub struct ScenarioStatus {
     pub jobs_done: u64,
     pub jobs_open: u64,
     pub jobs_failed: u64,
+    /// The adaptive design's state of the scenario, if the campaign is adaptive.
+    pub adaptive: Option<AdaptiveRow>,
+    /// Jobs of records the adaptive design holds back (counted in `jobs_open`; they do not run).
+    pub jobs_held: u64,
 }
 
 /// A registered worker, as `status` shows it.
@@ -440,8 +484,10 @@ pub struct WorkerStatus {
 pub struct Status {
     pub campaign: String,
     pub hash: String,
-    /// No job is waiting, ready or leased.
+    /// No job is waiting, ready or leased, but those an adaptive design holds back.
     pub complete: bool,
+    /// Jobs an adaptive design holds back (counted as waiting; they do not run).
+    pub jobs_held: u64,
     pub jobs: StateCounts,
     pub results_per_s_last_minute: f64,
     /// Open jobs over the recent rate; open jobs include rungs a ladder may yet skip, so this is an
@@ -464,11 +510,13 @@ impl Status {
         workers: Vec<WorkerStatus>,
         solver_versions: Vec<VersionCount>,
     ) -> Status {
-        let open = jobs.open();
+        let held: u64 = scenarios.iter().map(|s| s.jobs_held).sum();
+        let open = jobs.open() - (held as usize).min(jobs.open());
         Status {
             campaign,
             hash,
             complete: open == 0,
+            jobs_held: held,
             jobs,
             results_per_s_last_minute,
             eta_s: (results_per_s_last_minute > 0.0)
@@ -493,10 +541,20 @@ mod tests {
             last_error: None,
             eta_g: Some(1.2),
             deck_eta_g: Some(0.9),
+            governing: Some(Governing::Yawing),
+            deck_governing: Some(Governing::Overturning),
         };
         assert_eq!(k.assessed_eta_g(AssessWindow::Deck), Some(0.9));
         assert_eq!(k.assessed_eta_g(AssessWindow::Crossing), Some(1.2));
+        assert_eq!(
+            k.assessed_governing(AssessWindow::Deck),
+            Some(Governing::Overturning)
+        );
         k.deck_eta_g = None;
         assert_eq!(k.assessed_eta_g(AssessWindow::Deck), Some(1.2));
+        assert_eq!(
+            k.assessed_governing(AssessWindow::Deck),
+            Some(Governing::Yawing)
+        );
     }
 }

@@ -254,10 +254,11 @@ async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Resul
         match c.value {
             Some(v) => {
                 sqlx::query(
-                    "INSERT INTO critical_speeds (chain_id, vc_m_s, vc_kmh, censored, first_accident_kmh, decided_ms) \
-                     VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (chain_id) DO UPDATE SET vc_m_s = excluded.vc_m_s, \
-                     vc_kmh = excluded.vc_kmh, censored = excluded.censored, \
-                     first_accident_kmh = excluded.first_accident_kmh, decided_ms = excluded.decided_ms",
+                    "INSERT INTO critical_speeds (chain_id, vc_m_s, vc_kmh, censored, first_accident_kmh, decided_ms, \
+                     vc_speed, governing) VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (chain_id) DO UPDATE SET \
+                     vc_m_s = excluded.vc_m_s, vc_kmh = excluded.vc_kmh, censored = excluded.censored, \
+                     first_accident_kmh = excluded.first_accident_kmh, decided_ms = excluded.decided_ms, \
+                     vc_speed = excluded.vc_speed, governing = excluded.governing",
                 )
                 .bind(c.chain_id as i64)
                 .bind(v.m_s)
@@ -265,6 +266,8 @@ async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Resul
                 .bind(v.censored)
                 .bind(v.first_accident_kmh)
                 .bind(now)
+                .bind(v.speed)
+                .bind(v.governing.map(|g| g.as_str()))
                 .execute(&mut *conn)
                 .await?;
             }
@@ -275,6 +278,28 @@ async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Resul
                     .await?;
             }
         }
+    }
+    for a in &w.adaptive {
+        sqlx::query(
+            "INSERT INTO adaptive_scenarios (scenario_id, released, evaluated, mean_vc_kmh, w95_normalised, need, \
+             target_w95, max_records, stage, updated_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
+             ON CONFLICT (scenario_id) DO UPDATE SET released = excluded.released, evaluated = excluded.evaluated, \
+             mean_vc_kmh = excluded.mean_vc_kmh, w95_normalised = excluded.w95_normalised, need = excluded.need, \
+             target_w95 = excluded.target_w95, max_records = excluded.max_records, stage = excluded.stage, \
+             updated_ms = excluded.updated_ms",
+        )
+        .bind(a.scenario_id)
+        .bind(a.released as i64)
+        .bind(a.evaluated as i64)
+        .bind(a.mean_vc_kmh)
+        .bind(a.w95_normalised)
+        .bind(a.need.map(|n| n.min(i64::MAX as u64) as i64))
+        .bind(a.target_w95)
+        .bind(a.max_records as i64)
+        .bind(&a.stage)
+        .bind(now)
+        .execute(&mut *conn)
+        .await?;
     }
     for s in &w.seen {
         sqlx::query("UPDATE workers SET last_seen_ms = ?, results = results + ? WHERE id = ?")

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::matrix::Records;
 use super::{check_range, parse_toml, Bridge, CampaignSources};
 use crate::error::ConfigError;
 
@@ -718,11 +719,42 @@ fn validate_matrix(
             "speeds above 150 m/s are not allowed",
         ));
     }
-    if m.records == 0 || m.records > 1_000_000 {
+    match m.records {
+        Records::Fixed(n) => check_count(file, "matrix.records", n, 1)?,
+        Records::Adaptive(a) => {
+            check_count(file, "matrix.records.max", a.max, 2)?;
+            if a.pilot < 2 || a.pilot > a.max {
+                return Err(ConfigError::invalid(
+                    file,
+                    "matrix.records.pilot",
+                    format!(
+                        "{} is out of range; allowed: 2 (one record has no spread) to max = {}",
+                        a.pilot, a.max
+                    ),
+                ));
+            }
+            if !(a.target_w95.is_finite() && a.target_w95 > 0.0 && a.target_w95 <= 2.0) {
+                return Err(ConfigError::invalid(
+                    file,
+                    "matrix.records.target_w95",
+                    format!(
+                        "{} is out of range; allowed: a width above 0 and at most 2 (the paper's is 0.15)",
+                        a.target_w95
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A count of records within `min..=1000000`.
+fn check_count(file: &str, field: &str, n: u64, min: u64) -> Result<(), ConfigError> {
+    if n < min || n > 1_000_000 {
         return Err(ConfigError::invalid(
             file,
-            "matrix.records",
-            format!("{} is out of range; allowed: 1 to 1000000", m.records),
+            field,
+            format!("{n} is out of range; allowed: {min} to 1000000"),
         ));
     }
     Ok(())

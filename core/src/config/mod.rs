@@ -13,6 +13,7 @@ pub use campaign::{
     Campaign, CampaignSpec, CampaignVehicle, Kernels, Numerics, RoadClass, RoadCoherenceModel,
     RoadSettings, Variance, WindSettings,
 };
+pub use matrix::{AdaptiveRecords, Records};
 
 use crate::error::ConfigError;
 

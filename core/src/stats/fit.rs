@@ -105,7 +105,7 @@ fn r_squared(x: &[f64], y: &[f64], c: f64, b: f64) -> Option<f64> {
 }
 
 /// How the records needed for a target width are computed from a pilot (paper §4.1, step 3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RecordsRule {
     /// N_r = N_test (Ŵ95,test / Ŵ95,target)², what Eq. 9 implies (Ŵ95 ∝ 1/√N_r). The default.
