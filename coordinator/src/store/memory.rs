@@ -640,4 +640,32 @@ impl CampaignStore for MemoryStore {
     }
 
     async fn close(&self) {}
+
+    async fn ladder_states(&self, f: &Filter) -> Result<Vec<JobStateRecord>, StoreError> {
+        let t = self.lock();
+        let mut out = Vec::new();
+        for i in 0..t.jobs.len() {
+            let id = i as u64 + 1;
+            let (j, chain, speed) = t.job(id)?;
+            let s = &t.scenarios[chain.scenario as usize];
+            if !f.matches(&s.row, chain.record) {
+                continue;
+            }
+            out.push(JobStateRecord {
+                job_id: id,
+                scenario: t.key(s.id),
+                record: chain.record,
+                speed: speed.value,
+                speed_unit: speed.unit.clone(),
+                speed_kmh: speed.kmh,
+                state: j.status,
+            });
+        }
+        out.sort_by(|a, b| {
+            (a.scenario.scenario_id, a.record)
+                .cmp(&(b.scenario.scenario_id, b.record))
+                .then(a.speed.total_cmp(&b.speed))
+        });
+        Ok(out)
+    }
 }

@@ -114,4 +114,8 @@ pub trait CampaignStore: Send + Sync + 'static {
 
     /// Waits for queued writes to be committed and closes the store.
     async fn close(&self);
+
+    /// The state of every job of the chains matching the filter (scenario values and record; a job's
+    /// state has no solver version, so `solver_version` is not applied), by scenario, record and speed.
+    async fn ladder_states(&self, f: &Filter) -> Result<Vec<JobStateRecord>, StoreError>;
 }

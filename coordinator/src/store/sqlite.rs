@@ -660,6 +660,37 @@ impl CampaignStore for SqliteStore {
         self.pool.close().await;
         drop(self.lock.lock().unwrap_or_else(|e| e.into_inner()).take());
     }
+
+    async fn ladder_states(&self, f: &Filter) -> Result<Vec<JobStateRecord>, StoreError> {
+        let sc = self.scenario_ids(f).await?;
+        let rows: Vec<(i64, i64, i64, f64, String, f64, String)> = sqlx::query_as(
+            "SELECT j.id, c.scenario_id, c.record, sp.value, sp.unit, sp.kmh, j.state \
+             FROM jobs j JOIN chains c ON c.id = j.chain_id JOIN speeds sp ON sp.id = j.speed_id \
+             ORDER BY c.scenario_id, c.record, sp.value",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::new();
+        for (id, s, record, speed, unit, kmh, state) in rows {
+            let Some((_, key)) = sc.get(&s) else {
+                continue;
+            };
+            let record = record as u64;
+            if f.record.is_some_and(|x| x != record) {
+                continue;
+            }
+            out.push(JobStateRecord {
+                job_id: id as u64,
+                scenario: key.clone(),
+                record,
+                speed,
+                speed_unit: unit,
+                speed_kmh: kmh,
+                state: StateKind::try_from(state.as_str())?,
+            });
+        }
+        Ok(out)
+    }
 }
 
 #[cfg(test)]

@@ -521,6 +521,83 @@ pub(super) async fn replays_a_job(s: &dyn CampaignStore) {
     ));
 }
 
+/// Every job of the matching chains with its state, by scenario, record and speed; the solver version
+/// does not filter states.
+pub(super) async fn lists_ladder_states(s: &dyn CampaignStore) {
+    assert!(s
+        .ladder_states(&Filter::default())
+        .await
+        .expect("states")
+        .is_empty());
+    applied(s, 2).await;
+    s.commit(WriteSet {
+        jobs: vec![
+            update(1, StateKind::Done),
+            update(2, StateKind::Done),
+            update(3, StateKind::Skipped),
+            update(4, StateKind::Leased),
+            update(10, StateKind::Failed),
+        ],
+        results: vec![result(1, 0.5, 1), result(2, 1.5, 1)],
+        workers: vec![worker(1)],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    let all = s.ladder_states(&Filter::default()).await.expect("states");
+    assert_eq!(all.len(), 12);
+    let rows: Vec<(u64, i64, u64, f64, StateKind)> = all
+        .iter()
+        .map(|r| {
+            (
+                r.job_id,
+                r.scenario.scenario_id,
+                r.record,
+                r.speed,
+                r.state,
+            )
+        })
+        .collect();
+    use StateKind::*;
+    assert_eq!(
+        rows[..6],
+        [
+            (1, 1, 0, 20.0, Done),
+            (2, 1, 0, 30.0, Done),
+            (3, 1, 0, 40.0, Skipped),
+            (4, 1, 1, 20.0, Leased),
+            (5, 1, 1, 30.0, Waiting),
+            (6, 1, 1, 40.0, Waiting),
+        ]
+    );
+    for r in &all {
+        assert_eq!(r.speed_unit, "mph");
+        assert!((r.speed_kmh - r.speed * 1.609344).abs() < 1e-9, "{r:?}");
+    }
+    let lane4 = Filter {
+        lane: Some(4),
+        record: Some(1),
+        solver_version: Some("not a version".into()),
+        ..Default::default()
+    };
+    let rows: Vec<(u64, f64, StateKind)> = s
+        .ladder_states(&lane4)
+        .await
+        .expect("states")
+        .iter()
+        .map(|r| (r.job_id, r.speed, r.state))
+        .collect();
+    assert_eq!(
+        rows,
+        [(10, 20.0, Failed), (11, 30.0, Waiting), (12, 40.0, Waiting)]
+    );
+    let first = &s.ladder_states(&lane4).await.expect("states")[0];
+    assert_eq!(
+        (first.scenario.beta_deg, first.scenario.lane, first.record),
+        (110.0, 4, 1)
+    );
+}
+
 /// Turns the checks above into `#[tokio::test]`s for one store; `$make` is an async expression giving
 /// `(store, guard)`, the guard kept alive for the test (e.g. a temporary directory).
 macro_rules! store_test_suite {
@@ -535,7 +612,8 @@ macro_rules! store_test_suite {
                 filters_select,
                 counts_and_filters_solver_versions,
                 requests_round_trip,
-                replays_a_job);
+                replays_a_job,
+                lists_ladder_states);
         }
     };
     (@tests $make:expr; $($t:ident),*) => {

@@ -480,6 +480,21 @@ impl Status {
     }
 }
 
+/// The state of one job of a ladder with its scenario, record and speed ([`CampaignStore::ladder_states`]).
+///
+/// [`CampaignStore::ladder_states`]: super::CampaignStore::ladder_states
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobStateRecord {
+    pub job_id: u64,
+    pub scenario: ScenarioKey,
+    pub record: u64,
+    /// In the ladder's unit.
+    pub speed: f64,
+    pub speed_unit: String,
+    pub speed_kmh: f64,
+    pub state: StateKind,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
