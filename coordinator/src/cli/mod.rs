@@ -11,6 +11,8 @@ mod db;
 mod inputs;
 mod npy;
 mod plan;
+mod probabilities;
+mod protocol;
 mod results;
 mod retry;
 mod run;

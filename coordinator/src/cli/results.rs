@@ -19,6 +19,7 @@ use super::output::{emit, Cell, Format};
 /// axle on the deck to rear axle off it; `crossing_*`: approach and run-out included), the table
 /// their η_G.
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("with_k").args(["cwc", "protocol"]).multiple(true)))]
 pub struct ResultsArgs {
     /// The campaign database (default: the only *.wvbi.sqlite in the current directory).
     #[arg(long)]
@@ -53,8 +54,8 @@ pub struct ResultsArgs {
     /// linear interpolation over the gust levels, with the opposite-direction rows of the polar plot.
     #[arg(long, requires = "cwc")]
     pub uc: bool,
-    /// With --cwc: the k of μ − kσ.
-    #[arg(long, default_value_t = wvbi_core::stats::DEFAULT_K, requires = "cwc")]
+    /// With --cwc or --protocol: the k of μ − kσ.
+    #[arg(long, default_value_t = wvbi_core::stats::DEFAULT_K, requires = "with_k")]
     pub k: f64,
     /// With --cwc --uc: driving speeds, mph, comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = [40.0, 70.0], requires = "uc")]
@@ -77,6 +78,18 @@ pub struct ResultsArgs {
     /// or `printed-eq10` (the paper's Eq. 10 as printed, without the square on the target).
     #[arg(long, default_value = "eq9", value_parser = ["eq9", "printed-eq10"], requires = "stats")]
     pub records_rule: String,
+    /// Accident probabilities per scenario and driving speed (paper §4): for η_G, η_o, η_s and η_y the
+    /// accidents, records and share with its Wilson 95 % interval, counting every rung of the ladders
+    /// (a rung skipped above a first accident is an η_G accident and unknown for the single modes),
+    /// and which mode governs the accidents run.
+    #[arg(long, conflicts_with_all = ["vc", "stats", "cwc", "protocol"])]
+    pub probabilities: bool,
+    /// An operator's wind protocol table (CSV: driving_speed_mph,max_gust_m_s and optionally
+    /// beta_min_deg,beta_max_deg) against the critical wind curves: per (β, lane, vehicle) and
+    /// protocol row, U_c of μ − kσ at the row's driving speed and whether the protocol allows gusts
+    /// the curve calls unsafe.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["vc", "stats", "cwc"])]
+    pub protocol: Option<PathBuf>,
     /// Comma-separated values with a header line.
     #[arg(long, conflicts_with = "json")]
     pub csv: bool,
@@ -263,7 +276,7 @@ fn result_row(r: &ResultRecord, assess: AssessWindow) -> Vec<Cell> {
 }
 
 /// The `names` columns of `columns` and `rows`.
-fn select(
+pub(super) fn select(
     columns: &[&'static str],
     rows: Vec<Vec<Cell>>,
     names: &[&'static str],
@@ -332,8 +345,42 @@ pub fn results(a: ResultsArgs) -> Result<()> {
         solver_version: a.solver_version,
     };
     let format = Format::of(a.csv, a.json);
+    // A bad protocol table is refused before anything is read or written.
+    let protocol = a
+        .protocol
+        .as_deref()
+        .map(super::protocol::read)
+        .transpose()?;
     runtime()?.block_on(async move {
         let store = open(&db).await?;
+        if a.probabilities {
+            let assess = assess_of(&store).await?;
+            let states = store.ladder_states(&filter).await?;
+            let all_versions = Filter {
+                solver_version: None,
+                ..filter.clone()
+            };
+            let results = store.results(&all_versions).await?;
+            let decided = store.critical_speeds(&filter).await?;
+            let rows = super::probabilities::probability_rows(
+                &states,
+                &results,
+                &decided,
+                assess,
+                filter.solver_version.as_deref(),
+            )?;
+            let columns = &super::probabilities::COLUMNS;
+            if format == Format::Table {
+                let table = super::probabilities::TABLE_COLUMNS;
+                let (columns, rows) = select(columns, rows, &table);
+                emit(&columns, &rows, format);
+                eprintln!("{}", super::probabilities::method_line(assess));
+            } else {
+                emit(columns, &rows, format);
+            }
+            store.close().await;
+            return Ok(());
+        }
         if a.stats {
             anyhow::ensure!(
                 a.target_w95.is_finite() && a.target_w95 > 0.0,
@@ -363,7 +410,7 @@ pub fn results(a: ResultsArgs) -> Result<()> {
             store.close().await;
             return Ok(());
         }
-        if a.cwc {
+        if a.cwc || protocol.is_some() {
             anyhow::ensure!(
                 a.k.is_finite() && a.k >= 0.0,
                 "--k {}: allowed a number ≥ 0 (the paper's is 2)",
@@ -373,6 +420,16 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 anyhow::bail!("{}: no campaign stored", db.display())
             };
             let lanes = campaign.bridge.spec.lanes.len() as u32;
+            if let Some(protocol) = &protocol {
+                let vc = store.critical_speeds(&filter).await?;
+                let rows = super::protocol::protocol_rows(&vc, protocol, a.k, lanes)?;
+                emit(&super::protocol::COLUMNS, &rows, format);
+                if format == Format::Table {
+                    eprintln!("{}", super::protocol::method_line(a.k));
+                }
+                store.close().await;
+                return Ok(());
+            }
             let options = super::stats::CwcOptions {
                 k: a.k,
                 uc: a.uc,

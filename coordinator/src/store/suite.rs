@@ -548,15 +548,7 @@ pub(super) async fn lists_ladder_states(s: &dyn CampaignStore) {
     assert_eq!(all.len(), 12);
     let rows: Vec<(u64, i64, u64, f64, StateKind)> = all
         .iter()
-        .map(|r| {
-            (
-                r.job_id,
-                r.scenario.scenario_id,
-                r.record,
-                r.speed,
-                r.state,
-            )
-        })
+        .map(|r| (r.job_id, r.scenario.scenario_id, r.record, r.speed, r.state))
         .collect();
     use StateKind::*;
     assert_eq!(
