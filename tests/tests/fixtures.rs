@@ -205,6 +205,221 @@ fn stats_agree_with_the_critical_speeds(dir: &Path, db: &str) {
             "{r:?}"
         );
     }
+    probabilities_agree_with_the_ladders(dir, db, &vc);
+    protocol_agrees_with_the_admissible_gusts(dir, db);
+}
+
+type CsvRow = BTreeMap<String, String>;
+
+/// The rows of a `--csv` query, by column name.
+fn csv_rows(dir: &Path, args: &[&str]) -> Vec<CsvRow> {
+    let text = ok(&common::run_in(dir, args));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), header.len(), "row `{l}`");
+            header
+                .iter()
+                .zip(cells)
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn num(r: &CsvRow, c: &str) -> f64 {
+    r[c].parse()
+        .unwrap_or_else(|_| panic!("column {c} of {r:?} is not a number"))
+}
+
+fn count(r: &CsvRow, c: &str) -> usize {
+    r[c].parse()
+        .unwrap_or_else(|_| panic!("column {c} of {r:?} is not a count"))
+}
+
+/// `wvbi results --probabilities` on the finished store: at every speed, the η_G accidents of a
+/// scenario are exactly its records whose V_c (`--vc`) lies below that speed (a rung skipped above the
+/// first accident counts), and the single modes count the accidents among the rungs `--csv` lists.
+fn probabilities_agree_with_the_ladders(dir: &Path, db: &str, vc: &[CsvRow]) {
+    let p = csv_rows(dir, &["results", "--db", db, "--probabilities", "--csv"]);
+    let results = csv_rows(dir, &["results", "--db", db, "--csv"]);
+    let speeds: std::collections::BTreeSet<String> =
+        results.iter().map(|r| r["speed"].clone()).collect();
+    let scenarios: std::collections::BTreeSet<&str> =
+        vc.iter().map(|r| r["scenario_id"].as_str()).collect();
+    assert_eq!(
+        p.len(),
+        scenarios.len() * speeds.len(),
+        "one row per scenario and speed"
+    );
+    let same = |a: &CsvRow, b: &CsvRow, cols: &[&str]| cols.iter().all(|c| a[*c] == b[*c]);
+    let mut skipped_rungs = 0;
+    for r in &p {
+        let speed_kmh = num(r, "speed_kmh");
+        let sample: Vec<f64> = vc
+            .iter()
+            .filter(|v| v["scenario_id"] == r["scenario_id"])
+            .map(|v| num(v, "vc_kmh"))
+            .collect();
+        let below = sample.iter().filter(|&&v| v < speed_kmh - 1e-9).count();
+        assert_eq!(count(r, "eta_g_accidents"), below, "{r:?}");
+        for c in ["ladders", "records", "eta_g_n"] {
+            assert_eq!(count(r, c), sample.len(), "{c} of {r:?}");
+        }
+        let run: Vec<&CsvRow> = results
+            .iter()
+            .filter(|x| {
+                same(
+                    x,
+                    r,
+                    &[
+                        "beta_deg",
+                        "lane",
+                        "u3s_m_s",
+                        "vehicle",
+                        "speed",
+                        "speed_unit",
+                    ],
+                )
+            })
+            .collect();
+        let unknown = sample.len() - run.len();
+        skipped_rungs += unknown;
+        for m in ["eta_o", "eta_s", "eta_y"] {
+            let accidents = run.iter().filter(|x| num(x, m) >= 1.0).count();
+            assert_eq!(
+                count(r, &format!("{m}_accidents")),
+                accidents,
+                "{m} of {r:?}"
+            );
+            assert_eq!(count(r, &format!("{m}_n")), run.len(), "{m} of {r:?}");
+            assert_eq!(count(r, &format!("{m}_unknown")), unknown, "{m} of {r:?}");
+        }
+        let governing: usize = ["overturning", "side_slip", "yawing"]
+            .iter()
+            .map(|g| count(r, &format!("governing_{g}")))
+            .sum();
+        let run_accidents = run.iter().filter(|x| num(x, "eta_g") >= 1.0).count();
+        assert_eq!(governing, run_accidents, "{r:?}");
+        assert_eq!(run_accidents + unknown, below, "{r:?}");
+        let share = below as f64 / sample.len() as f64;
+        assert!((num(r, "eta_g_share") - share).abs() < 1e-12, "{r:?}");
+        let (lo, hi) = (num(r, "eta_g_ci95_low"), num(r, "eta_g_ci95_high"));
+        assert!(
+            lo <= share && share <= hi && lo >= 0.0 && hi <= 1.0,
+            "{r:?}"
+        );
+    }
+    assert!(
+        skipped_rungs > 0,
+        "the quick campaign skips rungs above first accidents"
+    );
+}
+
+/// `wvbi results --protocol examples/protocol-example.csv`: one row per critical wind curve case (the
+/// cases of `--cwc --uc`) and protocol row that applies to its β, with the U_c `--cwc --uc` reads at
+/// that driving speed and a verdict that follows from it.
+fn protocol_agrees_with_the_admissible_gusts(dir: &Path, db: &str) {
+    let example = common::root().join("examples/protocol-example.csv");
+    let example_s = example.to_str().expect("utf-8 path");
+    let protocol = csv_rows(
+        dir,
+        &["results", "--db", db, "--protocol", example_s, "--csv"],
+    );
+    let table = std::fs::read_to_string(&example).expect("examples/protocol-example.csv");
+    let mut lines = table.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let rows: Vec<CsvRow> = lines
+        .map(|l| {
+            header
+                .iter()
+                .zip(l.split(','))
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect()
+        })
+        .collect();
+    let mut mph: Vec<&str> = rows
+        .iter()
+        .map(|r| r["driving_speed_mph"].as_str())
+        .collect();
+    mph.sort();
+    mph.dedup();
+    let uc = csv_rows(
+        dir,
+        &[
+            "results",
+            "--db",
+            db,
+            "--cwc",
+            "--uc",
+            "--driving-mph",
+            &mph.join(","),
+            "--csv",
+        ],
+    );
+    let case = ["beta_deg", "lane", "vehicle", "from_beta_deg", "from_lane"];
+    let applies = |p: &CsvRow, beta: f64| {
+        p.get("beta_min_deg").is_none_or(|b| b.is_empty())
+            || (num(p, "beta_min_deg") <= beta && beta <= num(p, "beta_max_deg"))
+    };
+    let mut want = 0;
+    for u in uc.iter().filter(|u| {
+        (num(u, "driving_speed_kmh") - num(&rows[0], "driving_speed_mph") * 1.609344).abs() < 1e-9
+    }) {
+        want += rows
+            .iter()
+            .filter(|p| applies(p, num(u, "beta_deg")))
+            .count();
+    }
+    assert_eq!(
+        protocol.len(),
+        want,
+        "one row per case and applicable protocol row"
+    );
+    let mut verdicts = std::collections::BTreeSet::new();
+    for r in &protocol {
+        let p = &rows[count(r, "protocol_line") - 2];
+        assert!(applies(p, num(r, "beta_deg")), "{r:?}");
+        assert_eq!(num(r, "max_gust_m_s"), num(p, "max_gust_m_s"));
+        let kmh = num(p, "driving_speed_mph") * 1.609344;
+        let u = uc
+            .iter()
+            .find(|u| {
+                case.iter().all(|c| u[*c] == r[*c])
+                    && (num(u, "driving_speed_kmh") - kmh).abs() < 1e-9
+            })
+            .unwrap_or_else(|| panic!("no --cwc --uc row for {r:?}"));
+        assert_eq!(r["records"], u["records"], "{r:?}");
+        let verdict = r["verdict"].as_str();
+        verdicts.insert(verdict.to_string());
+        match u["reading"].as_str() {
+            "interpolated" => {
+                let u_c = num(u, "u_c_m_s");
+                assert!((num(r, "u_c_m_s") - u_c).abs() < 1e-12, "{r:?}");
+                let gust = num(p, "max_gust_m_s");
+                let expected = if (gust - u_c).abs() <= 0.05 {
+                    "agrees"
+                } else if gust > u_c {
+                    "protocol allows unsafe"
+                } else {
+                    "protocol stricter"
+                };
+                assert_eq!(verdict, expected, "{r:?}");
+            }
+            reading if reading.starts_with("below") => {
+                assert_eq!(verdict, "unsafe at every gust level", "{r:?}");
+                assert_eq!(r["edge_gust_m_s"], u["u_c_m_s"], "{r:?}");
+            }
+            reading if reading.starts_with("above") => {
+                assert_eq!(verdict, "safe up to the highest gust level", "{r:?}");
+                assert_eq!(r["edge_gust_m_s"], u["u_c_m_s"], "{r:?}");
+            }
+            _ => assert_eq!(verdict, "no curve", "{r:?}"),
+        }
+    }
+    assert!(!verdicts.is_empty(), "no protocol rows");
 }
 
 #[test]
