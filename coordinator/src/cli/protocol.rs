@@ -64,14 +64,14 @@ pub fn read(path: &Path) -> Result<Vec<ProtocolRow>> {
     parse(&text, path)
 }
 
-/// A cell as a finite number in `range` (inclusive), or an error naming the file, line, column and
-/// what is allowed.
+/// A cell as a finite number from 0 to `max`, or an error naming the file, line, column and what is
+/// allowed.
 fn number(
     cell: &str,
     path: &Path,
     line: usize,
     column: &str,
-    range: (f64, f64),
+    max: f64,
     allowed: &str,
 ) -> Result<f64> {
     let at = || format!("{} line {line}, column {column}", path.display());
@@ -84,18 +84,10 @@ fn number(
             at()
         )
     }
-    if v < range.0 {
-        bail!(
-            "{}: {v} is {}; allowed: {allowed}",
-            at(),
-            if range.0 == 0.0 {
-                "negative"
-            } else {
-                "too small"
-            }
-        )
+    if v < 0.0 {
+        bail!("{}: {v} is negative; allowed: {allowed}", at())
     }
-    if v > range.1 {
+    if v > max {
         bail!("{}: {v} is too large; allowed: {allowed}", at())
     }
     Ok(v)
@@ -155,7 +147,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<ProtocolRow>> {
             path,
             line,
             SPEED,
-            (0.0, f64::INFINITY),
+            f64::INFINITY,
             "a driving speed ≥ 0, mph",
         )?;
         let gust = number(
@@ -163,7 +155,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<ProtocolRow>> {
             path,
             line,
             GUST,
-            (0.0, f64::INFINITY),
+            f64::INFINITY,
             "a 3-s gust ≥ 0, m/s",
         )?;
         let beta = match (cell(BETA_MIN), cell(BETA_MAX)) {
@@ -178,9 +170,8 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<ProtocolRow>> {
                         )
                     }
                 }
-                let range = (0.0, 360.0);
-                let lo = number(lo, path, line, BETA_MIN, range, BETA_ALLOWED)?;
-                let hi = number(hi, path, line, BETA_MAX, range, BETA_ALLOWED)?;
+                let lo = number(lo, path, line, BETA_MIN, 360.0, BETA_ALLOWED)?;
+                let hi = number(hi, path, line, BETA_MAX, 360.0, BETA_ALLOWED)?;
                 if lo > hi {
                     bail!(
                         "{file} line {line}, columns {BETA_MIN} and {BETA_MAX}: {lo} > {hi}; \
