@@ -322,8 +322,10 @@ mod tests {
             value: CriticalValue {
                 m_s: 0.0,
                 kmh: 0.0,
+                speed: None,
                 censored: false,
                 first_accident_kmh: None,
+                governing: None,
             },
         }
     }

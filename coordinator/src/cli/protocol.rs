@@ -363,8 +363,10 @@ mod tests {
             value: CriticalValue {
                 m_s: kmh / 3.6,
                 kmh,
+                speed: None,
                 censored: false,
                 first_accident_kmh: None,
+                governing: None,
             },
         }
     }
