@@ -54,6 +54,8 @@ struct Tables {
     requests: Vec<MemRequest>,
     /// Set when a write set failed: every later commit fails too, as in the SQLite store.
     broken: Option<String>,
+    /// Stored bootstrap curves by scenario id.
+    statistics: BTreeMap<i64, ScenarioStatistics>,
 }
 
 /// A campaign store in memory.
@@ -640,4 +642,47 @@ impl CampaignStore for MemoryStore {
     }
 
     async fn close(&self) {}
+
+    async fn commit_statistics(
+        &self,
+        put: &[ScenarioStatistics],
+        remove: &[i64],
+    ) -> Result<(), StoreError> {
+        let mut t = self.lock();
+        let scenarios = t.scenarios.len() as i64;
+        if let Some(s) = put
+            .iter()
+            .find(|s| s.scenario_id < 1 || s.scenario_id > scenarios)
+        {
+            return Err(StoreError::Corrupt(format!(
+                "statistics of unknown scenario {}",
+                s.scenario_id
+            )));
+        }
+        for id in remove {
+            t.statistics.remove(id);
+        }
+        for s in put {
+            t.statistics.insert(s.scenario_id, s.clone());
+        }
+        Ok(())
+    }
+
+    async fn statistics(&self, f: &Filter) -> Result<Vec<ScenarioStatistics>, StoreError> {
+        let t = self.lock();
+        let all_records = Filter {
+            record: None,
+            ..f.clone()
+        };
+        Ok(t.statistics
+            .values()
+            .filter(|s| {
+                s.fingerprint.format_version == CURVE_FORMAT
+                    && t.scenarios
+                        .get((s.scenario_id - 1) as usize)
+                        .is_some_and(|x| all_records.matches(&x.row, 0))
+            })
+            .cloned()
+            .collect())
+    }
 }

@@ -16,6 +16,7 @@ mod error;
 mod memory;
 mod sqlite;
 mod sqlite_load;
+mod statistics;
 #[cfg(test)]
 mod suite;
 mod types;
@@ -29,6 +30,7 @@ pub use campaign::{compare, expand, Expanded};
 pub use error::StoreError;
 pub use memory::MemoryStore;
 pub use sqlite::{default_db, SqliteStore};
+pub use statistics::{sample_sha256, SampleFingerprint, ScenarioStatistics, CURVE_FORMAT};
 pub use types::*;
 use wvbi_core::config::{Campaign, CampaignSources};
 
@@ -114,4 +116,19 @@ pub trait CampaignStore: Send + Sync + 'static {
 
     /// Waits for queued writes to be committed and closes the store.
     async fn close(&self);
+
+    /// Stores scenarios' bootstrap curves (replacing a scenario's previous one) and removes those of
+    /// the scenarios in `remove`, in one transaction, beside the write sets (not through their
+    /// queue: a failure here leaves the campaign's own writes untouched). A curve of a scenario that
+    /// does not exist is refused and nothing is written.
+    async fn commit_statistics(
+        &self,
+        put: &[ScenarioStatistics],
+        remove: &[i64],
+    ) -> Result<(), StoreError>;
+
+    /// The stored bootstrap curves of the scenarios the filter covers (its record and solver version
+    /// are not looked at: a curve is of a scenario's whole decided sample), by scenario id. Curves of
+    /// another layout than this build's [`CURVE_FORMAT`] are left out.
+    async fn statistics(&self, f: &Filter) -> Result<Vec<ScenarioStatistics>, StoreError>;
 }

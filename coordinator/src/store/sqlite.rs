@@ -660,6 +660,86 @@ impl CampaignStore for SqliteStore {
         self.pool.close().await;
         drop(self.lock.lock().unwrap_or_else(|e| e.into_inner()).take());
     }
+
+    async fn commit_statistics(
+        &self,
+        put: &[ScenarioStatistics],
+        remove: &[i64],
+    ) -> Result<(), StoreError> {
+        if put.is_empty() && remove.is_empty() {
+            return Ok(());
+        }
+        // On a pool connection, not the writer's: SQLite serialises the two writers (busy timeout),
+        // and a failure here cannot stop the writer.
+        let mut tx = self.pool.begin().await?;
+        for id in remove {
+            sqlx::query("DELETE FROM scenario_statistics WHERE scenario_id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+        }
+        for s in put {
+            let f = &s.fingerprint;
+            sqlx::query(
+                "INSERT INTO scenario_statistics (scenario_id, records, sample_sha256, replicates, seed, \
+                 method_version, format_version, curve, computed_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) \
+                 ON CONFLICT (scenario_id) DO UPDATE SET records = excluded.records, \
+                 sample_sha256 = excluded.sample_sha256, replicates = excluded.replicates, \
+                 seed = excluded.seed, method_version = excluded.method_version, \
+                 format_version = excluded.format_version, curve = excluded.curve, \
+                 computed_ms = excluded.computed_ms",
+            )
+            .bind(s.scenario_id)
+            .bind(f.records as i64)
+            .bind(&f.sample_sha256)
+            .bind(i64::from(f.replicates))
+            // Seeds are unsigned 64-bit; the store keeps their two's-complement bits.
+            .bind(f.seed as i64)
+            .bind(i64::from(f.method_version))
+            .bind(i64::from(f.format_version))
+            .bind(ScenarioStatistics::encode_points(&s.points))
+            .bind(s.computed_ms)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn statistics(&self, f: &Filter) -> Result<Vec<ScenarioStatistics>, StoreError> {
+        let sc = self.scenario_ids(f).await?;
+        let rows = sqlx::query(
+            "SELECT scenario_id, records, sample_sha256, replicates, seed, method_version, \
+             format_version, curve, computed_ms FROM scenario_statistics WHERE format_version = ? \
+             ORDER BY scenario_id",
+        )
+        .bind(i64::from(CURVE_FORMAT))
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::new();
+        for r in &rows {
+            let scenario_id: i64 = r.get(0);
+            if !sc.contains_key(&scenario_id) {
+                continue;
+            }
+            let records = r.get::<i64, _>(1) as u64;
+            let points = ScenarioStatistics::decode_points(scenario_id, r.get(7), records)?;
+            out.push(ScenarioStatistics {
+                scenario_id,
+                fingerprint: SampleFingerprint {
+                    records,
+                    sample_sha256: r.get(2),
+                    replicates: r.get::<i64, _>(3) as u32,
+                    seed: r.get::<i64, _>(4) as u64,
+                    method_version: r.get::<i64, _>(5) as u32,
+                    format_version: r.get::<i64, _>(6) as u32,
+                },
+                points,
+                computed_ms: r.get(8),
+            });
+        }
+        Ok(out)
+    }
 }
 
 #[cfg(test)]

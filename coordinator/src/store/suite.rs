@@ -535,7 +535,8 @@ macro_rules! store_test_suite {
                 filters_select,
                 counts_and_filters_solver_versions,
                 requests_round_trip,
-                replays_a_job);
+                replays_a_job,
+                statistics_round_trip);
         }
     };
     (@tests $make:expr; $($t:ident),*) => {
@@ -564,3 +565,67 @@ store_test_suite!(memory, {
         None::<tempfile::TempDir>,
     )
 });
+
+/// Stored bootstrap curves come back bit for bit, by filter, replaced per scenario and removed; one of
+/// an unknown scenario is refused with nothing written.
+pub(super) async fn statistics_round_trip(s: &dyn CampaignStore) {
+    use wvbi_core::stats::{bootstrap, BootstrapOptions};
+    applied(s, 2).await;
+    assert!(s
+        .statistics(&Filter::default())
+        .await
+        .expect("statistics")
+        .is_empty());
+    let curve = |id: i64, vc: &[f64]| {
+        let c = bootstrap(vc, 100 + id as u64, &BootstrapOptions::default()).expect("bootstrap");
+        ScenarioStatistics::new(id, vc, &c, 1_000 + id).expect("a full curve")
+    };
+    // Scenario 1 (Lane 1): unsafe at every speed (no Ŵ95); scenario 2 (Lane 4): a spread sample.
+    let one = curve(1, &[0.0, 0.0]);
+    let two = curve(2, &[64.37376, 48.28032, 64.37376]);
+    assert!(one.points.iter().all(|p| p.w95_normalised.is_none()));
+    s.commit_statistics(&[one.clone(), two.clone()], &[])
+        .await
+        .expect("commit");
+    let bits = |v: &[ScenarioStatistics]| {
+        v.iter()
+            .map(|x| {
+                (
+                    x.scenario_id,
+                    x.fingerprint.clone(),
+                    ScenarioStatistics::encode_points(&x.points),
+                    x.computed_ms,
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let all = s.statistics(&Filter::default()).await.expect("statistics");
+    assert_eq!(bits(&all), bits(&[one.clone(), two.clone()]));
+    assert_eq!(all, [one.clone(), two.clone()]);
+    let lane4 = Filter {
+        lane: Some(4),
+        record: Some(7),
+        ..Default::default()
+    };
+    assert_eq!(
+        s.statistics(&lane4).await.expect("statistics"),
+        [two.clone()]
+    );
+    // A new sample replaces the scenario's curve; removing leaves the others.
+    let two_b = curve(2, &[64.37376, 48.28032, 64.37376, 32.18688]);
+    s.commit_statistics(&[two_b.clone()], &[1])
+        .await
+        .expect("commit");
+    assert_eq!(
+        s.statistics(&Filter::default()).await.expect("statistics"),
+        [two_b.clone()]
+    );
+    assert!(s
+        .commit_statistics(&[curve(3, &[1.0])], &[2])
+        .await
+        .is_err());
+    assert_eq!(
+        s.statistics(&Filter::default()).await.expect("statistics"),
+        [two_b]
+    );
+}

@@ -23,6 +23,11 @@ use serde::Serialize;
 use super::error::{check_sample, StatsError};
 use crate::seeds;
 
+/// Version of the numbers [`bootstrap`] gives: bump it whenever a change makes the same sample, seed
+/// and options give other bits (draws, index method, summation order, percentiles), so that curves
+/// stored by an older build are recognised as stale and recomputed.
+pub const METHOD_VERSION: u32 = 1;
+
 /// How the percentiles of the replicate means are computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum PercentileMethod {
