@@ -11,13 +11,15 @@
 //! - `farm.rs`: the state behind the lock and its translation into store writes;
 //! - `grpc.rs`: the protocol handlers and the token check;
 //! - `error.rs`: the service's errors and their mapping to gRPC status codes;
-//! - `version.rs`: the solver-version rule (which databases, workers and results a coordinator takes).
+//! - `version.rs`: the solver-version rule (which databases, workers and results a coordinator takes);
+//! - `statistics.rs`: keeps the stored bootstrap curves of the scenarios' V_c current.
 //!
 //! [`Scheduler`]: crate::scheduler::Scheduler
 
 mod error;
 mod farm;
 mod grpc;
+pub mod statistics;
 pub mod version;
 
 use std::net::SocketAddr;
@@ -146,12 +148,14 @@ pub struct Running {
     pub shared: Arc<Shared>,
     server: tokio::task::JoinHandle<Result<(), ServiceError>>,
     ticks: tokio::task::JoinHandle<()>,
+    statistics: tokio::task::JoinHandle<statistics::StatisticsKeeper>,
     shutdown: watch::Sender<bool>,
 }
 
 impl Running {
-    /// Stops serving, waits for the server and for the store to commit what was queued (the store stays
-    /// open for the caller's last reads; close it after).
+    /// Stops serving, waits for the server, brings the stored scenario statistics up to date and waits
+    /// for the store to commit what was queued (the store stays open for the caller's last reads; close
+    /// it after).
     pub async fn stop(self) -> Result<(), ServiceError> {
         self.shutdown.send_replace(true);
         let r = self
@@ -159,6 +163,7 @@ impl Running {
             .await
             .map_err(|e| ServiceError::Server(e.to_string()))?;
         let _ = self.ticks.await;
+        statistics::last_pass(self.statistics).await;
         self.shared.store.sync().await?;
         r
     }
@@ -278,6 +283,7 @@ impl CoordinatorBuilder {
             .build()
             .map_err(|e| ServiceError::Campaign(e.to_string()))?;
         let campaign_name = campaign.spec.name.clone();
+        let keeper = statistics::StatisticsKeeper::new(store.clone(), campaign.spec.seed);
         let mut farm = Farm::new(loaded, policy, campaign.spec.solver.assess);
         // Persist what the restore changed (void leases of a previous run, re-derived rungs).
         let mut w = WriteSet::default();
@@ -304,12 +310,14 @@ impl CoordinatorBuilder {
             .await
             .map_err(|e| ServiceError::Server(e.message().to_string()))?;
         let ticks = spawn_ticks(shared.clone(), shutdown_rx.clone());
+        let statistics = statistics::spawn(keeper, shutdown_rx.clone());
         let server = tokio::spawn(serve(router, listener, shutdown_rx));
         Ok(Running {
             addr,
             shared,
             server,
             ticks,
+            statistics,
             shutdown: shutdown_tx,
         })
     }
