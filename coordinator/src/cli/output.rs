@@ -102,6 +102,11 @@ impl Cell {
 
 /// Prints rows under their column names in `format`.
 pub fn emit(columns: &[&str], rows: &[Vec<Cell>], format: Format) {
+    bytes(render(columns, rows, format).as_bytes());
+}
+
+/// Rows under their column names in `format`, as [`emit`] prints them.
+pub fn render(columns: &[&str], rows: &[Vec<Cell>], format: Format) -> String {
     let mut out = String::new();
     match format {
         Format::Json => {
@@ -156,5 +161,5 @@ pub fn emit(columns: &[&str], rows: &[Vec<Cell>], format: Format) {
             out.push_str(&format!("({} rows)\n", cells.len()));
         }
     }
-    bytes(out.as_bytes());
+    out
 }

@@ -294,6 +294,22 @@ async fn stored_campaign(store: &dyn CampaignStore) -> Result<Option<wvbi_core::
     })
 }
 
+/// `wvbi results --stats` on the open store of `db`: the decided V_c and the stored curves the filter
+/// covers, and the rows built from them.
+pub async fn stats_answer(
+    store: &dyn CampaignStore,
+    db: &std::path::Path,
+    filter: &Filter,
+    options: super::stats::StatsOptions,
+) -> Result<super::stats::StatsTable> {
+    let Some(campaign) = stored_campaign(store).await? else {
+        anyhow::bail!("{}: no campaign stored", db.display())
+    };
+    let vc = store.critical_speeds(filter).await?;
+    let stored = store.statistics(filter).await?;
+    super::stats::stats_rows_using(&vc, campaign.spec.seed, options, &stored)
+}
+
 fn vc_row(r: &CriticalRecord) -> Vec<Cell> {
     let mut row = vec![Cell::Int(r.scenario.scenario_id)];
     row.extend(scenario_cells(&r.scenario));
@@ -340,10 +356,6 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 "--target-w95 {}: allowed a positive number (the paper's is 0.15)",
                 a.target_w95
             );
-            let Some(campaign) = stored_campaign(&store).await? else {
-                anyhow::bail!("{}: no campaign stored", db.display())
-            };
-            let seed = campaign.spec.seed;
             let options = super::stats::StatsOptions {
                 replicates: a.replicates as usize,
                 target_w95: a.target_w95,
@@ -354,11 +366,13 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 },
                 curve: a.curve,
             };
-            let vc = store.critical_speeds(&filter).await?;
-            let (columns, rows) = super::stats::stats_rows(&vc, seed, options)?;
-            emit(&columns, &rows, format);
+            let answer = stats_answer(&store, &db, &filter, options).await?;
+            emit(&answer.columns, &answer.rows, format);
             if format == Format::Table {
-                eprintln!("{}", super::stats::method_line(options));
+                eprintln!(
+                    "{}",
+                    super::stats::method_line_with(options, answer.sources)
+                );
             }
             store.close().await;
             return Ok(());

@@ -1,16 +1,18 @@
 //! `wvbi results --stats`: the bootstrap of each scenario's V_c sample (paper §4.1, Eq. 7, Figs 8–10)
 //! with the fits of Eqs. 8–9 (Table 2) and the records a target Ŵ95 needs (Eq. 9), from the critical
-//! speeds decided so far (docs/physics.md §8). Nothing is recomputed: the V_c sets are read from the
+//! speeds decided so far (docs/physics.md §8). Nothing is simulated: the V_c sets are read from the
 //! store, so the query works on an unfinished campaign and says how many decided ladders each row
-//! rests on.
+//! rests on. A scenario's bootstrap curve is the one the coordinator stored when that curve's
+//! fingerprint (sample, seed, B, method) is the one of the sample read now, and is computed otherwise;
+//! both are the same numbers bit for bit.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use anyhow::Result;
-use wvbi_coordinator::store::{CriticalRecord, ScenarioKey};
-use wvbi_core::seeds::scenario_seed;
+use wvbi_coordinator::service::statistics::{bootstrap_seed, scenario_samples, ScenarioSample};
+use wvbi_coordinator::store::{CriticalRecord, SampleFingerprint, ScenarioKey, ScenarioStatistics};
 use wvbi_core::stats::{
-    bootstrap, fit_inverse_sqrt, fit_points, fit_power_law, records_needed, AdmissibleGust,
+    bootstrap_many, fit_inverse_sqrt, fit_points, fit_power_law, records_needed, AdmissibleGust,
     BootstrapCurve, BootstrapOptions, RecordsRule,
 };
 
@@ -28,29 +30,18 @@ pub struct StatsOptions {
     pub curve: bool,
 }
 
-/// The V_c sample of one scenario, km/h, in record order, with its counts.
-struct Sample {
-    key: ScenarioKey,
-    vc_kmh: Vec<f64>,
-    censored: usize,
-    zeros: usize,
+/// The answer of the query: columns, rows, and where the curves came from.
+pub struct StatsTable {
+    pub columns: Vec<&'static str>,
+    pub rows: Vec<Vec<Cell>>,
+    pub sources: CurveSources,
 }
 
-/// Groups decided critical speeds by scenario (in scenario id order, records ascending).
-fn samples(records: &[CriticalRecord]) -> Vec<Sample> {
-    let mut by: BTreeMap<i64, Sample> = BTreeMap::new();
-    for r in records {
-        let s = by.entry(r.scenario.scenario_id).or_insert_with(|| Sample {
-            key: r.scenario.clone(),
-            vc_kmh: Vec::new(),
-            censored: 0,
-            zeros: 0,
-        });
-        s.vc_kmh.push(r.value.kmh);
-        s.censored += usize::from(r.value.censored);
-        s.zeros += usize::from(r.value.kmh == 0.0);
-    }
-    by.into_values().collect()
+/// How many scenarios' curves a query took from the store and how many it computed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CurveSources {
+    pub stored: usize,
+    pub computed: usize,
 }
 
 /// The scenario and how many decided records a row rests on.
@@ -114,21 +105,62 @@ fn key_cells(k: &ScenarioKey, records: usize) -> Vec<Cell> {
 }
 
 /// The rows of the query: per scenario (or per scenario and N_r), from the decided critical speeds of
-/// a campaign with seed `campaign_seed`. Returns the columns and the rows.
+/// a campaign with seed `campaign_seed`, every curve computed now. Returns the columns and the rows.
 pub fn stats_rows(
     records: &[CriticalRecord],
     campaign_seed: u64,
     o: StatsOptions,
 ) -> Result<(Vec<&'static str>, Vec<Vec<Cell>>)> {
+    let t = stats_rows_using(records, campaign_seed, o, &[])?;
+    Ok((t.columns, t.rows))
+}
+
+/// [`stats_rows`], taking a scenario's curve from `stored` when its fingerprint is the one of the
+/// scenario's sample with these options, and computing the others (in parallel on the global thread
+/// pool; the numbers do not depend on it). Also says how many came from where.
+pub fn stats_rows_using(
+    records: &[CriticalRecord],
+    campaign_seed: u64,
+    o: StatsOptions,
+    stored: &[ScenarioStatistics],
+) -> Result<StatsTable> {
+    let samples = scenario_samples(records);
+    let stored: HashMap<i64, &ScenarioStatistics> =
+        stored.iter().map(|s| (s.scenario_id, s)).collect();
+    let seeds: Vec<u64> = samples
+        .iter()
+        .map(|s| bootstrap_seed(campaign_seed, &s.key))
+        .collect();
+    let mut curves: Vec<Option<BootstrapCurve>> = samples
+        .iter()
+        .zip(&seeds)
+        .map(|(s, &seed)| {
+            let st = stored.get(&s.key.scenario_id)?;
+            (st.fingerprint == SampleFingerprint::of(&s.vc_kmh, seed, o.replicates))
+                .then(|| st.curve())
+        })
+        .collect();
+    let missing: Vec<usize> = (0..samples.len())
+        .filter(|&i| curves[i].is_none())
+        .collect();
+    let jobs: Vec<(u64, &[f64])> = missing
+        .iter()
+        .map(|&i| (seeds[i], &samples[i].vc_kmh[..]))
+        .collect();
     let options = BootstrapOptions {
         replicates: o.replicates,
         ..Default::default()
     };
+    for (&i, c) in missing.iter().zip(bootstrap_many(&jobs, &options)) {
+        curves[i] = Some(c?);
+    }
+    let sources = CurveSources {
+        stored: samples.len() - missing.len(),
+        computed: missing.len(),
+    };
     let mut rows = Vec::new();
-    for s in samples(records) {
+    for (s, curve) in samples.iter().zip(curves.into_iter().flatten()) {
         let k = &s.key;
-        let seed = scenario_seed(campaign_seed, k.beta_deg, k.lane, k.u3s_m_s, &k.vehicle);
-        let curve = bootstrap(&s.vc_kmh, seed, &options)?;
         if o.curve {
             for p in &curve.points {
                 let mut row = key_cells(k, s.vc_kmh.len());
@@ -143,13 +175,17 @@ pub fn stats_rows(
                 rows.push(row);
             }
         } else {
-            rows.push(summary_row(&s, &curve, o)?);
+            rows.push(summary_row(s, &curve, o)?);
         }
     }
-    Ok((columns(o.curve), rows))
+    Ok(StatsTable {
+        columns: columns(o.curve),
+        rows,
+        sources,
+    })
 }
 
-fn summary_row(s: &Sample, curve: &BootstrapCurve, o: StatsOptions) -> Result<Vec<Cell>> {
+fn summary_row(s: &ScenarioSample, curve: &BootstrapCurve, o: StatsOptions) -> Result<Vec<Cell>> {
     let mut row = key_cells(&s.key, s.vc_kmh.len());
     row.extend([Cell::UInt(s.censored as u64), Cell::UInt(s.zeros as u64)]);
     let Some(last) = curve.points.last() else {
@@ -192,6 +228,16 @@ fn summary_row(s: &Sample, curve: &BootstrapCurve, o: StatsOptions) -> Result<Ve
     row.push(needed);
     row.push(Cell::Text(note.into()));
     Ok(row)
+}
+
+/// [`method_line`] with where the curves came from.
+pub fn method_line_with(o: StatsOptions, sources: CurveSources) -> String {
+    format!(
+        "{}; curves of {} scenarios read from the coordinator's stored statistics, {} computed now",
+        method_line(o),
+        sources.stored,
+        sources.computed
+    )
 }
 
 /// How the numbers were computed, for people reading a table.
@@ -304,6 +350,84 @@ mod tests {
         let (columns, rows) = stats_rows(&vc, 7, curve).unwrap();
         assert_eq!(columns.len(), 12);
         assert_eq!(rows.len(), 4 + 3 + 4);
+    }
+
+    /// Cells compared by their bits (a float's sign of zero and NaN payload included).
+    fn bits(rows: &[Vec<Cell>]) -> Vec<Vec<String>> {
+        rows.iter()
+            .map(|r| {
+                r.iter()
+                    .map(|c| match c {
+                        Cell::Float(v) => format!("f{:016x}", v.to_bits()),
+                        other => format!("{other:?}"),
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The curves a coordinator stores for `vc`, through their stored bytes.
+    fn stored_curves(vc: &[CriticalRecord], campaign_seed: u64) -> Vec<ScenarioStatistics> {
+        scenario_samples(vc)
+            .iter()
+            .map(|s| {
+                let seed = bootstrap_seed(campaign_seed, &s.key);
+                let c = wvbi_core::stats::bootstrap(&s.vc_kmh, seed, &Default::default()).unwrap();
+                let mut st = ScenarioStatistics::new(s.key.scenario_id, &s.vc_kmh, &c, 1).unwrap();
+                let bytes = ScenarioStatistics::encode_points(&st.points);
+                st.points = ScenarioStatistics::decode_points(
+                    st.scenario_id,
+                    &bytes,
+                    st.fingerprint.records,
+                )
+                .unwrap();
+                st
+            })
+            .collect()
+    }
+
+    #[test]
+    fn stored_curves_give_the_rows_computed_now_bit_for_bit() {
+        // Censored at the top, zeros among spread values, all zero, a constant sample.
+        let mut vc: Vec<CriticalRecord> = [128.75, 0.0, 56.3, 128.75, 88.5, 0.0, 72.42]
+            .iter()
+            .enumerate()
+            .map(|(r, &v)| record(1, r as u64, v, v == 128.75))
+            .collect();
+        vc.extend((0..3).map(|r| record(2, r, 0.0, false)));
+        vc.extend((0..5).map(|r| record(3, r, 96.56, false)));
+        let stored = stored_curves(&vc, 7);
+        for curve in [false, true] {
+            let o = StatsOptions { curve, ..options() };
+            let (c0, now) = stats_rows(&vc, 7, o).unwrap();
+            let t = stats_rows_using(&vc, 7, o, &stored).unwrap();
+            assert_eq!(c0, t.columns);
+            assert_eq!(bits(&now), bits(&t.rows));
+            assert_eq!(
+                t.sources,
+                CurveSources {
+                    stored: 3,
+                    computed: 0
+                }
+            );
+        }
+        // A stored curve of another sample, seed or B is not used, and changes nothing.
+        let mut more = vc.clone();
+        more.push(record(3, 5, 104.6, false));
+        let (_, now) = stats_rows(&more, 7, options()).unwrap();
+        let mixed = stats_rows_using(&more, 7, options(), &stored).unwrap();
+        assert_eq!(bits(&now), bits(&mixed.rows));
+        assert_eq!((mixed.sources.stored, mixed.sources.computed), (2, 1));
+        let other_seed = stats_rows_using(&vc, 8, options(), &stored).unwrap();
+        assert_eq!(other_seed.sources.computed, 3);
+        let b500 = StatsOptions {
+            replicates: 500,
+            ..options()
+        };
+        let (_, now) = stats_rows(&vc, 7, b500).unwrap();
+        let other_b = stats_rows_using(&vc, 7, b500, &stored).unwrap();
+        assert_eq!(bits(&now), bits(&other_b.rows));
+        assert_eq!(other_b.sources.computed, 3);
     }
 }
 

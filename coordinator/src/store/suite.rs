@@ -601,25 +601,20 @@ pub(super) async fn statistics_round_trip(s: &dyn CampaignStore) {
     };
     let all = s.statistics(&Filter::default()).await.expect("statistics");
     assert_eq!(bits(&all), bits(&[one.clone(), two.clone()]));
-    assert_eq!(all, [one.clone(), two.clone()]);
+    assert_eq!(all, [one, two.clone()]);
     let lane4 = Filter {
         lane: Some(4),
         record: Some(7),
         ..Default::default()
     };
-    assert_eq!(
-        s.statistics(&lane4).await.expect("statistics"),
-        [two.clone()]
-    );
+    assert_eq!(s.statistics(&lane4).await.expect("statistics"), [two]);
     // A new sample replaces the scenario's curve; removing leaves the others.
     let two_b = curve(2, &[64.37376, 48.28032, 64.37376, 32.18688]);
-    s.commit_statistics(&[two_b.clone()], &[1])
+    s.commit_statistics(std::slice::from_ref(&two_b), &[1])
         .await
         .expect("commit");
-    assert_eq!(
-        s.statistics(&Filter::default()).await.expect("statistics"),
-        [two_b.clone()]
-    );
+    let only = s.statistics(&Filter::default()).await.expect("statistics");
+    assert_eq!(only, std::slice::from_ref(&two_b));
     assert!(s
         .commit_statistics(&[curve(3, &[1.0])], &[2])
         .await
