@@ -6,6 +6,7 @@
 pub mod output;
 mod bench;
 mod bench_farm;
+mod bench_stats;
 mod bridge;
 mod db;
 mod inputs;
@@ -257,6 +258,19 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// `wvbi results --stats` at the paper's size: the bootstrap tables on one thread, and the query
+    /// on a finished database from the coordinator's stored curves and computing them.
+    Stats {
+        /// Runs of each timing (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Build the benchmark's database here (a new file) and keep it, for a look with
+        /// `wvbi results --db`.
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Stochastic inputs of the paper's case on one thread.
     Inputs {
         /// Campaign file (default: the embedded examples/paper.toml).
@@ -457,6 +471,9 @@ fn run(cli: Cli) -> Result<()> {
                     json,
                 },
         } => bench_farm::bench_farm(jobs.max(1), workers, batch.max(1), json),
+        Command::Bench {
+            which: BenchCommand::Stats { repeats, db, json },
+        } => bench_stats::bench_stats(repeats.max(1), db, json),
         Command::BenchWorker {
             coordinator,
             token,

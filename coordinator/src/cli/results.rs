@@ -287,7 +287,9 @@ async fn assess_of(store: &dyn CampaignStore) -> Result<AssessWindow> {
 }
 
 /// The campaign the store holds (its latest version), built from its stored files.
-async fn stored_campaign(store: &dyn CampaignStore) -> Result<Option<wvbi_core::Campaign>> {
+pub(super) async fn stored_campaign(
+    store: &dyn CampaignStore,
+) -> Result<Option<wvbi_core::Campaign>> {
     Ok(match store.latest_spec().await? {
         Some((_, sources)) => Some(sources.build()?),
         None => None,
