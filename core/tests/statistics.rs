@@ -1,6 +1,6 @@
 //! The campaign statistics of paper §4.1–4.3 (docs/physics.md §8) against known answers: bootstrap
-//! widths of normal samples, fits, records needed, accident shares with Wilson intervals and critical
-//! wind curves.
+//! widths of normal samples, the same bits on any thread count, fits, records needed, accident shares
+//! with Wilson intervals and critical wind curves.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -161,6 +161,67 @@ fn scenarios_at_once_equal_scenarios_one_by_one() {
             c.unwrap(),
             bootstrap(s, *seed, &Default::default()).unwrap()
         );
+    }
+}
+
+/// Every number of a curve as its bits (NaN payloads and the sign of zero included).
+fn curve_bits(c: &wvbi_core::stats::BootstrapCurve) -> Vec<[u64; 6]> {
+    c.points
+        .iter()
+        .map(|p| {
+            [
+                p.n_r as u64,
+                p.mean.to_bits(),
+                p.p2_5.to_bits(),
+                p.p97_5.to_bits(),
+                p.w95.to_bits(),
+                p.w95_normalised.map_or(u64::MAX, f64::to_bits),
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn the_same_bits_on_one_thread_two_threads_and_sequentially() {
+    // Spread, censored at the top, unsafe at every speed, a single record: scenarios of different
+    // cost, so that the threads finish them in another order than they were given.
+    let mut samples: Vec<Vec<f64>> = (0..9)
+        .map(|i| {
+            normal_sample(70 + i, 20 + 10 * i as usize, 90.0, 15.0)
+                .into_iter()
+                .map(|v| v.clamp(0.0, 128.75))
+                .collect()
+        })
+        .collect();
+    samples.push(vec![0.0; 25]);
+    samples.push(vec![128.75; 10]);
+    samples.push(vec![56.3]);
+    let scen: Vec<(u64, &[f64])> = samples
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            (
+                scenario_seed(20260101, 110.0, 4, 16.83 + i as f64, "vehicle2"),
+                &s[..],
+            )
+        })
+        .collect();
+    let o = BootstrapOptions::default();
+    let sequential: Vec<Vec<[u64; 6]>> = scen
+        .iter()
+        .map(|(seed, s)| curve_bits(&bootstrap(s, *seed, &o).unwrap()))
+        .collect();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let many: Vec<Vec<[u64; 6]>> = pool
+            .install(|| bootstrap_many(&scen, &o))
+            .into_iter()
+            .map(|c| curve_bits(&c.unwrap()))
+            .collect();
+        assert_eq!(many, sequential, "{threads} threads");
     }
 }
 
