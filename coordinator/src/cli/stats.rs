@@ -233,7 +233,7 @@ fn summary_row(s: &ScenarioSample, curve: &BootstrapCurve, o: StatsOptions) -> R
 /// [`method_line`] with where the curves came from.
 pub fn method_line_with(o: StatsOptions, sources: CurveSources) -> String {
     format!(
-        "{}; curves of {} scenarios read from the coordinator's stored statistics, {} computed now",
+        "{}; curves of scenarios: {} read from the coordinator's stored statistics, {} computed now",
         method_line(o),
         sources.stored,
         sources.computed
