@@ -391,7 +391,7 @@ pub fn bench_stats(repeats: usize, keep_db: Option<PathBuf>, json: bool) -> Resu
     );
     outln!(
         "  medians of {repeats} runs (min–max); `results --stats` timed from opening the database to the \
-         rendered table"
+         rendered table; the rows of all three are the same (checked)"
     );
     outln!(
         "  (not timed above) store of {jobs} jobs and {results} results built in {build_s:.1} s; a \
