@@ -63,4 +63,23 @@ fn benchmarks_report_their_figures() {
     assert!(s["eta_g_50mph"]
         .as_f64()
         .is_some_and(|v| v > 0.1 && v < 5.0));
+    // `bench stats` itself fails unless the stored, computed and in-memory tables are the same.
+    let t = json(&["bench", "stats", "--repeats", "1", "--json"]);
+    for k in [
+        "tables_one_thread_s",
+        "results_stats_stored_ms",
+        "results_stats_computed_ms",
+    ] {
+        assert!(
+            t[k].as_f64().is_some_and(|v| v > 0.0),
+            "bench stats: {k} = {}",
+            t[k]
+        );
+    }
+    assert_eq!(
+        (&t["scenarios"], &t["records"], &t["replicates"]),
+        (&120.into(), &100.into(), &1000.into())
+    );
+    assert_eq!(t["results_stats_stored_curves"], 120);
+    assert_eq!(t["store_jobs"], 156_000);
 }
