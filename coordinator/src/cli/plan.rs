@@ -22,6 +22,16 @@ pub fn plan(file: &Path, cores: Option<usize>, json: bool) -> Result<()> {
     outln!("{}: {}", file.display(), c.spec.name);
     outln!("  scenarios (β, lane, gust, vehicle)  {:>10}", p.scenarios);
     outln!("  ladder chains (scenario, record)    {:>10}", p.chains);
+    if let Some(a) = c.spec.matrix.as_ref().and_then(|m| m.records.adaptive()) {
+        outln!(
+            "  adaptive records: pilot {}, target Ŵ95 {}, max {} per scenario; the counts are for max \
+             (at least {} chains run: the pilots)",
+            a.pilot,
+            a.target_w95,
+            a.max,
+            p.scenarios as u64 * a.pilot
+        );
+    }
     outln!("  speeds per ladder                   {:>10}", p.speeds);
     outln!(
         "  jobs, worst case                    {:>10}",

@@ -68,6 +68,13 @@ pub struct ResultsArgs {
     /// With --stats: one row per scenario and N_r = 1…N (the curves of Figs 9–10).
     #[arg(long, requires = "stats")]
     pub curve: bool,
+    /// With --stats: every replicate mean instead, one row per scenario, N_r and replicate (the scatter
+    /// of Fig. 8; B rows per N_r, so narrow it with the filters or --n-r).
+    #[arg(long, requires = "stats", conflicts_with = "curve")]
+    pub replicate_means: bool,
+    /// With --replicate-means: only this N_r.
+    #[arg(long, requires = "replicate_means", value_parser = clap::value_parser!(u64).range(1..))]
+    pub n_r: Option<u64>,
     /// With --stats: bootstrap resamples per N_r (B).
     #[arg(long, default_value_t = 1000, requires = "stats", value_parser = clap::value_parser!(u32).range(10..=100_000))]
     pub replicates: u32,
@@ -425,6 +432,21 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 },
                 curve: a.curve,
             };
+            if a.replicate_means {
+                let Some(campaign) = stored_campaign(&store).await? else {
+                    anyhow::bail!("{}: no campaign stored", db.display())
+                };
+                let vc = store.critical_speeds(&filter).await?;
+                let rows = super::stats::replicate_rows(
+                    &vc,
+                    campaign.spec.seed,
+                    options.replicates,
+                    a.n_r.map(|n| n as usize),
+                )?;
+                emit(&super::stats::REPLICATE_COLUMNS, &rows, format);
+                store.close().await;
+                return Ok(());
+            }
             let answer = stats_answer(&store, &db, &filter, options).await?;
             emit(&answer.columns, &answer.rows, format);
             if format == Format::Table {

@@ -12,8 +12,8 @@ use anyhow::Result;
 use wvbi_coordinator::service::statistics::{bootstrap_seed, scenario_samples, ScenarioSample};
 use wvbi_coordinator::store::{CriticalRecord, SampleFingerprint, ScenarioKey, ScenarioStatistics};
 use wvbi_core::stats::{
-    bootstrap_many, fit_inverse_sqrt, fit_points, fit_power_law, records_needed, AdmissibleGust,
-    BootstrapCurve, BootstrapOptions, RecordsRule,
+    bootstrap, bootstrap_many, fit_inverse_sqrt, fit_points, fit_power_law, records_needed,
+    AdmissibleGust, BootstrapCurve, BootstrapOptions, RecordsRule,
 };
 
 use super::output::Cell;
@@ -240,6 +240,58 @@ pub fn method_line_with(o: StatsOptions, sources: CurveSources) -> String {
     )
 }
 
+/// The columns of `--stats --replicate-means`.
+pub const REPLICATE_COLUMNS: [&str; 9] = [
+    "scenario_id",
+    "beta_deg",
+    "lane",
+    "u3s_m_s",
+    "vehicle",
+    "records",
+    "n_r",
+    "replicate",
+    "replicate_mean_kmh",
+];
+
+/// Every replicate mean of every scenario's bootstrap, for the scatter of paper Fig. 8: one row per
+/// scenario, N_r (all of 1…N, or only `n_r`) and replicate, in draw order. The same draws as `--stats`
+/// (the scenario's seed, stream N_r), so their mean is the `--stats --curve` row's `mean_vc_kmh`.
+pub fn replicate_rows(
+    records: &[CriticalRecord],
+    campaign_seed: u64,
+    replicates: usize,
+    n_r: Option<usize>,
+) -> Result<Vec<Vec<Cell>>> {
+    let mut rows = Vec::new();
+    for s in scenario_samples(records) {
+        let n = s.vc_kmh.len();
+        let (lo, hi) = match n_r {
+            Some(k) if k > n => continue,
+            Some(k) => (k, Some(k)),
+            None => (1, None),
+        };
+        let options = BootstrapOptions {
+            replicates,
+            min_records: lo,
+            max_records: hi,
+            keep_replicates: true,
+        };
+        let curve = bootstrap(&s.vc_kmh, bootstrap_seed(campaign_seed, &s.key), &options)?;
+        for p in &curve.points {
+            for (i, m) in p.replicate_means.iter().flatten().enumerate() {
+                let mut row = key_cells(&s.key, n);
+                row.extend([
+                    Cell::UInt(p.n_r as u64),
+                    Cell::UInt(i as u64),
+                    Cell::Float(*m),
+                ]);
+                rows.push(row);
+            }
+        }
+    }
+    Ok(rows)
+}
+
 /// How the numbers were computed, for people reading a table.
 pub fn method_line(o: StatsOptions) -> String {
     format!(
@@ -300,6 +352,43 @@ mod tests {
             Cell::Float(v) => v,
             other => panic!("not a float: {other:?}"),
         }
+    }
+
+    #[test]
+    fn replicate_means_are_the_draws_of_the_curve() {
+        let vc: Vec<CriticalRecord> = [40.0, 60.0, 80.0, 100.0, 100.0]
+            .iter()
+            .enumerate()
+            .map(|(r, &v)| record(3, r as u64, v, false))
+            .collect();
+        let rows = replicate_rows(&vc, 7, 200, None).unwrap();
+        assert_eq!(rows.len(), 5 * 200, "B rows per N_r = 1…5");
+        let curve = StatsOptions {
+            curve: true,
+            replicates: 200,
+            ..options()
+        };
+        let (columns, curve_rows) = stats_rows(&vc, 7, curve).unwrap();
+        let mean_col = columns.iter().position(|c| *c == "mean_vc_kmh").unwrap();
+        for (i, n_r) in (1..=5u64).enumerate() {
+            let of_n: Vec<f64> = rows
+                .iter()
+                .filter(|r| r[6] == Cell::UInt(n_r))
+                .map(|r| float(r[8].clone()))
+                .collect();
+            assert_eq!(of_n.len(), 200);
+            // Every replicate mean is a mean of N_r sample values; their average is the curve's mean.
+            assert!(of_n.iter().all(|m| (40.0..=100.0).contains(m)));
+            let avg = of_n.iter().sum::<f64>() / 200.0;
+            let want = float(curve_rows[i][mean_col].clone());
+            assert!((avg - want).abs() < 1e-9, "N_r {n_r}: {avg} vs {want}");
+        }
+        // At N_r = 1 the replicate means are sample values.
+        assert!(rows[..200]
+            .iter()
+            .all(|r| [40.0, 60.0, 80.0, 100.0].contains(&float(r[8].clone()))));
+        assert_eq!(replicate_rows(&vc, 7, 200, Some(3)).unwrap().len(), 200);
+        assert!(replicate_rows(&vc, 7, 200, Some(6)).unwrap().is_empty());
     }
 
     #[test]
