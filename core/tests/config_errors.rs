@@ -252,8 +252,8 @@ fn records_are_a_number_or_an_adaptive_design_with_named_errors() {
             &["matrix.records.target_w95", "0.15"],
         ),
         (
-            "{ pilot = 5, target_w95 = 0.15, max = 2000000 }",
-            &["matrix.records.max", "allowed: 2 to 1000000"],
+            "{ pilot = 5, target_w95 = 0.15, max = 2000 }",
+            &["matrix.records.max", "allowed: 2 to 1000"],
         ),
         (
             "{ pilot = 5, target = 0.15, max = 30 }",

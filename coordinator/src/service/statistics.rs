@@ -25,6 +25,15 @@ pub const INTERVAL: Duration = Duration::from_secs(2);
 /// Resamples per N_r of the stored curves: the paper's B, the default of `wvbi results --stats`.
 pub const REPLICATES: usize = 1000;
 
+/// Scenarios with more decided records than this get no stored curve (the query computes theirs): a
+/// curve over N_r = 1…N costs B N² / 2 draws, about 1.5 s of one core at N = 1000, and the keeper must
+/// not take a running campaign's cores (a `wvbi bench farm` campaign has 8500 records in one scenario).
+pub const MAX_KEPT_RECORDS: usize = 1000;
+
+/// After a pass that took t, the next one waits at least this many times t (and [`INTERVAL`]), so the
+/// keeper takes at most about a tenth of a core.
+pub const PACING: u32 = 10;
+
 /// The decided V_c of one scenario, km/h, in record order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioSample {
@@ -123,6 +132,11 @@ impl StatisticsKeeper {
         let records = self.store.critical_speeds(&Filter::default()).await?;
         let samples = scenario_samples(&records);
         let stored = self.stored.get_or_insert_default();
+        // Scenarios too large to keep are treated like those without a curve: theirs is removed.
+        let samples: Vec<ScenarioSample> = samples
+            .into_iter()
+            .filter(|s| s.vc_kmh.len() <= MAX_KEPT_RECORDS)
+            .collect();
         let present: HashSet<i64> = samples.iter().map(|s| s.key.scenario_id).collect();
         let remove: Vec<i64> = stored
             .keys()
@@ -223,11 +237,12 @@ pub(super) fn spawn(
     mut stop: watch::Receiver<bool>,
 ) -> tokio::task::JoinHandle<StatisticsKeeper> {
     tokio::spawn(async move {
-        let mut iv = tokio::time::interval(INTERVAL);
-        iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
+            let started = std::time::Instant::now();
+            keeper.pass().await;
+            let wait = INTERVAL.max(started.elapsed() * PACING);
             tokio::select! {
-                _ = iv.tick() => keeper.pass().await,
+                _ = tokio::time::sleep(wait) => {}
                 _ = stop.changed() => break,
             }
         }

@@ -720,9 +720,11 @@ fn validate_matrix(
         ));
     }
     match m.records {
-        Records::Fixed(n) => check_count(file, "matrix.records", n, 1)?,
+        Records::Fixed(n) => check_count(file, "matrix.records", n, 1, 1_000_000)?,
         Records::Adaptive(a) => {
-            check_count(file, "matrix.records.max", a.max, 2)?;
+            // The estimate after every record costs B k draws: B N² / 2 per scenario over a campaign
+            // and again when a coordinator restarts (docs/physics.md §8.5).
+            check_count(file, "matrix.records.max", a.max, 2, 1000)?;
             if a.pilot < 2 || a.pilot > a.max {
                 return Err(ConfigError::invalid(
                     file,
@@ -748,13 +750,13 @@ fn validate_matrix(
     Ok(())
 }
 
-/// A count of records within `min..=1000000`.
-fn check_count(file: &str, field: &str, n: u64, min: u64) -> Result<(), ConfigError> {
-    if n < min || n > 1_000_000 {
+/// A count of records within `min..=max`.
+fn check_count(file: &str, field: &str, n: u64, min: u64, max: u64) -> Result<(), ConfigError> {
+    if n < min || n > max {
         return Err(ConfigError::invalid(
             file,
             field,
-            format!("{n} is out of range; allowed: {min} to 1000000"),
+            format!("{n} is out of range; allowed: {min} to {max}"),
         ));
     }
     Ok(())
