@@ -14,6 +14,7 @@ mod npy;
 mod plan;
 mod probabilities;
 mod protocol;
+mod report;
 mod results;
 mod retry;
 mod run;
@@ -79,6 +80,8 @@ enum Command {
     Status(status::StatusArgs),
     /// Stored results: η maxima per job, or with --vc the critical speed V_c per record.
     Results(results::ResultsArgs),
+    /// The paper's tables and figures from a campaign database, in one folder with an index page.
+    Report(report::ReportArgs),
     /// Jobs parked as failed, with their errors.
     Failed(results::FailedArgs),
     /// Put jobs parked as failed back in the queue (the running coordinator, or the next one to start,
@@ -485,6 +488,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Serve(a) => serve::serve(a),
         Command::Status(a) => status::status(a),
         Command::Results(a) => results::results(a),
+        Command::Report(a) => report::report(a),
         Command::Failed(a) => results::failed(a),
         Command::Retry(a) => retry::retry(a),
         Command::Backup(a) => retry::backup(a),

@@ -51,7 +51,7 @@ pub struct ProtocolRow {
 
 impl ProtocolRow {
     /// Whether the row applies to a wind at `beta` (closed range, 1e-6° tolerance).
-    fn applies(&self, beta: f64) -> bool {
+    pub(super) fn applies(&self, beta: f64) -> bool {
         self.beta_deg
             .is_none_or(|(lo, hi)| beta >= lo - 1e-6 && beta <= hi + 1e-6)
     }

@@ -204,7 +204,7 @@ const RESULT_TABLE_COLUMNS: [&str; 19] = [
 
 /// The V_c set of each scenario: V_c per record in km/h, m/s and the ladder's unit (`vc_speed` in
 /// `speed_unit`), whether it is censored, the first speed that failed and the mode that failed there.
-const VC_COLUMNS: [&str; 13] = [
+pub(super) const VC_COLUMNS: [&str; 13] = [
     "scenario_id",
     "beta_deg",
     "lane",
@@ -305,7 +305,7 @@ pub(super) fn select(
 }
 
 /// The window the campaign in `store` assesses (the default when it holds none yet).
-async fn assess_of(store: &dyn CampaignStore) -> Result<AssessWindow> {
+pub(super) async fn assess_of(store: &dyn CampaignStore) -> Result<AssessWindow> {
     Ok(stored_campaign(store)
         .await?
         .map_or(AssessWindow::default(), |c| c.spec.solver.assess))
@@ -337,7 +337,7 @@ pub async fn stats_answer(
     super::stats::stats_rows_using(&vc, campaign.spec.seed, options, &stored)
 }
 
-fn vc_row(r: &CriticalRecord, unit: &str) -> Vec<Cell> {
+pub(super) fn vc_row(r: &CriticalRecord, unit: &str) -> Vec<Cell> {
     let mut row = vec![Cell::Int(r.scenario.scenario_id)];
     row.extend(scenario_cells(&r.scenario));
     row.extend([
