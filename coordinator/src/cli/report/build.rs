@@ -6,7 +6,6 @@
 use std::collections::BTreeMap;
 
 use anyhow::Result;
-use plotters::prelude::SeriesLabelPosition;
 
 use super::figures::{colour, marker, Figure, Layer, Marker, Panel, Polar, PROTOCOL};
 use super::tables::Table;
@@ -251,7 +250,6 @@ fn cwc_figures(t: &Table, protocol: Option<&[ProtocolRow]>, o: &Options) -> Vec<
                     log_x: false,
                     log_y: false,
                     layers,
-                    legend: SeriesLabelPosition::UpperRight,
                 }],
             },
         });
@@ -385,7 +383,6 @@ fn bootstrap_figures(t: &Table, scatter: Option<&Table>, o: &Options) -> Vec<Fig
                     log_x: false,
                     log_y: false,
                     layers,
-                    legend: SeriesLabelPosition::UpperRight,
                 }],
             },
         });
@@ -514,7 +511,6 @@ fn w95_figures(curve: &Table, t2: &Table, o: &Options) -> Vec<Fig> {
                     log_x: true,
                     log_y: true,
                     layers,
-                    legend: SeriesLabelPosition::UpperRight,
                 }],
             },
         });
@@ -582,7 +578,6 @@ fn probability_figures(t: &Table) -> Vec<Fig> {
                 log_x: false,
                 log_y: false,
                 layers,
-                legend: SeriesLabelPosition::UpperLeft,
             });
         }
         let title = format!("Accident probabilities, {}", case_title(beta, lane, &vehicle));
@@ -666,7 +661,7 @@ fn polar_figures(t: &Table, o: &Options) -> Vec<Fig> {
                             .collect(),
                         envelope: env.into_values().collect(),
                     },
-                    (900, 760),
+                    (900, 680),
                 ),
             });
         }

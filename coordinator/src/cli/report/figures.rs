@@ -115,8 +115,6 @@ pub struct Panel {
     pub log_x: bool,
     pub log_y: bool,
     pub layers: Vec<Layer>,
-    /// Where the legend goes.
-    pub legend: SeriesLabelPosition,
 }
 
 /// A polar plot of U_c(β) (paper Fig. 13): radial m/s, angle β.
@@ -191,9 +189,17 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, f: &Figure) -> Result
             } else {
                 root.clone()
             };
+            let entries = legend_entries(panels.iter().flat_map(|p| p.layers.iter()));
+            let (plots, legend_area) = if entries.is_empty() {
+                (area.clone(), None)
+            } else {
+                let (w, _) = area.dim_in_pixel();
+                let (a, b) = area.split_horizontally(w as i32 - LEGEND_W);
+                (a, Some(b))
+            };
             let cols = (*cols).max(1);
             let rows = panels.len().div_ceil(cols).max(1);
-            let cells = area.split_evenly((rows, cols));
+            let cells = plots.split_evenly((rows, cols));
             for (p, cell) in panels.iter().zip(cells.iter()) {
                 let (x0, x1) = p.x;
                 let (y0, y1) = p.y;
@@ -203,6 +209,9 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, f: &Figure) -> Result
                     (true, false) => panel(cell, p, (x0..x1).log_scale(), y0..y1)?,
                     (false, true) => panel(cell, p, x0..x1, (y0..y1).log_scale())?,
                 }
+            }
+            if let Some(l) = legend_area {
+                legend(&l, &entries, 60)?;
             }
         }
         Figure::Polar(p, _) => polar(root, p)?,
@@ -239,6 +248,157 @@ fn marker_element<DB: DrawingBackend>(
     }
 }
 
+/// Width of the legend column at a figure's right, px.
+const LEGEND_W: i32 = 270;
+
+/// One legend line: the mark as its layer draws it, and the label.
+#[derive(Clone, Debug)]
+pub struct Entry {
+    pub label: String,
+    pub mark: Mark,
+}
+
+/// How a legend entry's mark is drawn.
+#[derive(Clone, Debug)]
+pub enum Mark {
+    Fill(RGBColor, f64),
+    Line {
+        colour: RGBColor,
+        dashed: bool,
+        width: u32,
+        marker: Option<Marker>,
+    },
+    Point(RGBColor, Marker, bool),
+}
+
+/// The labelled layers' legend entries, each label once, in drawing order.
+fn legend_entries<'a>(layers: impl Iterator<Item = &'a Layer>) -> Vec<Entry> {
+    let mut out: Vec<Entry> = Vec::new();
+    for l in layers {
+        let (label, mark) = match l {
+            Layer::Band {
+                colour,
+                opacity,
+                label: Some(label),
+                ..
+            }
+            | Layer::Region {
+                colour,
+                opacity,
+                label: Some(label),
+                ..
+            } => (label, Mark::Fill(*colour, *opacity)),
+            Layer::Line {
+                colour,
+                dashed,
+                width,
+                marker,
+                label: Some(label),
+                ..
+            } => (
+                label,
+                Mark::Line {
+                    colour: *colour,
+                    dashed: *dashed,
+                    width: *width,
+                    marker: *marker,
+                },
+            ),
+            Layer::Points {
+                colour,
+                marker,
+                filled,
+                label: Some(label),
+                ..
+            } => (label, Mark::Point(*colour, *marker, *filled)),
+            _ => continue,
+        };
+        if !out.iter().any(|e| e.label == *label) {
+            out.push(Entry {
+                label: label.clone(),
+                mark,
+            });
+        }
+    }
+    out
+}
+
+/// Draws the legend in its own area, one entry per line from `top` px.
+fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry], top: i32) -> Result<()> {
+    let line_h = 24;
+    let x = 8;
+    let (w, _) = area.dim_in_pixel();
+    let box_h = entries.len() as i32 * line_h + 12;
+    area.draw(&Rectangle::new(
+        [(2, top - 8), (w as i32 - 6, top - 8 + box_h)],
+        RGBColor(150, 150, 150).stroke_width(1),
+    ))
+    .map_err(err)?;
+    for (i, e) in entries.iter().enumerate() {
+        let y = top + i as i32 * line_h + 4;
+        match &e.mark {
+            Mark::Fill(c, o) => {
+                area.draw(&Rectangle::new([(x, y - 7), (x + 26, y + 7)], c.mix(*o).filled()))
+                    .map_err(err)?;
+            }
+            Mark::Line {
+                colour,
+                dashed,
+                width,
+                marker: m,
+            } => {
+                let style = colour.stroke_width(*width);
+                if *dashed {
+                    for (a, b) in [(0, 8), (13, 21)] {
+                        area.draw(&PathElement::new(vec![(x + a, y), (x + b.min(26), y)], style))
+                            .map_err(err)?;
+                    }
+                    area.draw(&PathElement::new(vec![(x + 26, y), (x + 26, y)], style))
+                        .map_err(err)?;
+                } else {
+                    area.draw(&PathElement::new(vec![(x, y), (x + 26, y)], style))
+                        .map_err(err)?;
+                }
+                if let Some(m) = m {
+                    area.draw(&marker_element::<DB>(*m, (x + 13, y), 4, colour.filled()))
+                        .map_err(err)?;
+                }
+            }
+            Mark::Point(c, m, filled) => {
+                let style = if *filled { c.filled() } else { c.stroke_width(1) };
+                area.draw(&marker_element::<DB>(*m, (x + 13, y), 4, style))
+                    .map_err(err)?;
+            }
+        }
+        area.draw(&Text::new(
+            e.label.clone(),
+            (x + 36, y),
+            (FAMILY, 15).into_font().color(&BLACK).pos(
+                plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Left,
+                    plotters::style::text_anchor::VPos::Center,
+                ),
+            ),
+        ))
+        .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// A tick label: up to 3 significant digits, no trailing zeros.
+fn tick(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return "0".into();
+    }
+    let digits = (2 - v.abs().log10().floor() as i32).clamp(0, 6) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
 fn panel<DB, X, Y>(area: &DrawingArea<DB, Shift>, p: &Panel, x: X, y: Y) -> Result<()>
 where
     DB: DrawingBackend,
@@ -254,35 +414,33 @@ where
         .y_label_area_size(72)
         .build_cartesian_2d(x, y)
         .map_err(err)?;
+    let fmt = |v: &f64| tick(*v);
     chart
         .configure_mesh()
         .x_desc(&p.x_label)
         .y_desc(&p.y_label)
+        .x_label_formatter(&fmt)
+        .y_label_formatter(&fmt)
         .axis_desc_style((FAMILY, 17))
         .label_style((FAMILY, 15))
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(238, 238, 238))
         .bold_line_style(RGBColor(205, 205, 205))
         .draw()
         .map_err(err)?;
-    let mut labelled = false;
     for layer in &p.layers {
         match layer {
             Layer::Region {
                 polygon,
                 colour,
                 opacity,
-                label,
+                ..
             } => {
-                let style = colour.mix(*opacity).filled();
-                let a = chart
-                    .draw_series(std::iter::once(Polygon::new(polygon.clone(), style)))
+                chart
+                    .draw_series(std::iter::once(Polygon::new(
+                        polygon.clone(),
+                        colour.mix(*opacity).filled(),
+                    )))
                     .map_err(err)?;
-                if let Some(l) = label {
-                    labelled = true;
-                    a.label(l).legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 6), (x + 20, y + 6)], style)
-                    });
-                }
             }
             Layer::Band {
                 x,
@@ -290,20 +448,13 @@ where
                 hi,
                 colour,
                 opacity,
-                label,
+                ..
             } => {
                 let mut poly: Vec<(f64, f64)> = x.iter().copied().zip(hi.iter().copied()).collect();
                 poly.extend(x.iter().copied().zip(lo.iter().copied()).rev());
-                let style = colour.mix(*opacity).filled();
-                let a = chart
-                    .draw_series(std::iter::once(Polygon::new(poly, style)))
+                chart
+                    .draw_series(std::iter::once(Polygon::new(poly, colour.mix(*opacity).filled())))
                     .map_err(err)?;
-                if let Some(l) = label {
-                    labelled = true;
-                    a.label(l).legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 6), (x + 20, y + 6)], style)
-                    });
-                }
             }
             Layer::Line {
                 points,
@@ -311,38 +462,23 @@ where
                 dashed,
                 width,
                 marker: m,
-                label,
+                ..
             } => {
+                if points.is_empty() {
+                    continue;
+                }
                 let style = colour.stroke_width(*width);
-                let a = if *dashed {
+                if *dashed {
                     chart
                         .draw_series(DashedLineSeries::new(points.clone(), 8, 5, style))
-                        .map_err(err)?
+                        .map_err(err)?;
                 } else {
                     chart
                         .draw_series(LineSeries::new(points.clone(), style))
-                        .map_err(err)?
-                };
-                let (d, m) = (*dashed, *m);
-                let fill = colour.filled();
-                if let Some(l) = label {
-                    labelled = true;
-                    a.label(l).legend(move |(x, y)| {
-                        let (first, second) = if d {
-                            (vec![(0, 0), (7, 0)], vec![(13, 0), (20, 0)])
-                        } else {
-                            (vec![(0, 0), (20, 0)], vec![])
-                        };
-                        EmptyElement::at((x, y))
-                            + PathElement::new(first, style)
-                            + PathElement::new(second, style)
-                            + match m {
-                                Some(m) => marker_element::<DB>(m, (10, 0), 4, fill),
-                                None => PathElement::new(vec![], style).into_dyn(),
-                            }
-                    });
+                        .map_err(err)?;
                 }
-                if let Some(m) = m {
+                if let Some(m) = *m {
+                    let fill = colour.filled();
                     chart
                         .draw_series(points.iter().map(|&pt| {
                             EmptyElement::at(pt) + marker_element::<DB>(m, (0, 0), 4, fill)
@@ -356,7 +492,7 @@ where
                 marker: m,
                 size,
                 filled,
-                label,
+                ..
             } => {
                 let style = if *filled {
                     colour.filled()
@@ -364,28 +500,13 @@ where
                     colour.stroke_width(1)
                 };
                 let (m, size) = (*m, *size);
-                let a = chart
+                chart
                     .draw_series(points.iter().map(|&pt| {
                         EmptyElement::at(pt) + marker_element::<DB>(m, (0, 0), size, style)
                     }))
                     .map_err(err)?;
-                if let Some(l) = label {
-                    labelled = true;
-                    a.label(l)
-                        .legend(move |(x, y)| marker_element::<DB>(m, (x + 10, y), size.max(3), style));
-                }
             }
         }
-    }
-    if labelled {
-        chart
-            .configure_series_labels()
-            .position(p.legend.clone())
-            .label_font((FAMILY, 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(150, 150, 150))
-            .draw()
-            .map_err(err)?;
     }
     Ok(())
 }
@@ -396,51 +517,94 @@ fn to_xy(beta_deg: f64, r: f64) -> (f64, f64) {
     (r * t.sin(), r * t.cos())
 }
 
+/// Runs of (β, U_c) points in β order whose neighbours are at most [`POLAR_GAP`] apart.
+fn runs(points: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    for &p in points {
+        match out.last_mut() {
+            Some(run) if run.last().is_some_and(|l| p.0 - l.0 <= POLAR_GAP + 1e-9) => run.push(p),
+            _ => out.push(vec![p]),
+        }
+    }
+    out
+}
+
+/// Points further apart in β than this, degrees, are not joined (no case lies between them).
+const POLAR_GAP: f64 = 30.0;
+/// Half the sector each computed β stands for at the ends of a run, degrees.
+const POLAR_HALF_SECTOR: f64 = 5.0;
+
+/// A run as a polar curve: U_c linear in β between its points, sampled every degree.
+fn arc(run: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for w in run.windows(2) {
+        let ((b0, u0), (b1, u1)) = (w[0], w[1]);
+        let steps = ((b1 - b0).abs().ceil() as usize).max(1);
+        for i in 0..steps {
+            let t = i as f64 / steps as f64;
+            out.push((b0 + t * (b1 - b0), u0 + t * (u1 - u0)));
+        }
+    }
+    if let Some(&l) = run.last() {
+        out.push(l);
+    }
+    out
+}
+
 fn polar<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Polar) -> Result<()> {
-    let (w, h) = root.dim_in_pixel();
-    // A square plotting area with room for the title, the angle labels and the legend.
-    let legend_w = 250i32;
-    let side = (h as i32 - 90).min(w as i32 - legend_w - 90).max(100);
     let area = root.titled(&p.title, (FAMILY, 22)).map_err(err)?;
-    let plot = area.margin(10, 10, 40, 10);
-    let plot = plot
-        .split_horizontally(side + 60)
-        .0;
-    let r = p.r_max * 1.18;
-    let mut chart = ChartBuilder::on(&plot)
-        .margin(20)
+    let (w, h) = area.dim_in_pixel();
+    let side = (h as i32 - 40).min(w as i32 - LEGEND_W).max(100);
+    let (left, right) = area.split_horizontally(side);
+    let (square, bottom) = left.split_vertically(side);
+    let r = p.r_max * 1.16;
+    let mut chart = ChartBuilder::on(&square)
+        .margin(4)
         .build_cartesian_2d(-r..r, -r..r)
         .map_err(err)?;
     let ring = |radius: f64| -> Vec<(f64, f64)> {
-        (0..=180).map(|i| to_xy(i as f64 * 2.0, radius)).collect()
+        (0..=360).map(|i| to_xy(i as f64, radius)).collect()
     };
-    // The unsafe region: outside the envelope, up to the outer ring.
-    if p.envelope.len() >= 2 {
+    let unsafe_fill = UNSAFE.mix(0.6).filled();
+    // The unsafe region: for every run of computed β, from the lowest lane's U_c to the outer ring.
+    for run in runs(&p.envelope) {
+        let (Some(&first), Some(&last)) = (run.first(), run.last()) else {
+            continue;
+        };
+        let mut curve = vec![(first.0 - POLAR_HALF_SECTOR, first.1)];
+        curve.extend(arc(&run));
+        curve.push((last.0 + POLAR_HALF_SECTOR, last.1));
+        let mut poly: Vec<(f64, f64)> = curve.iter().map(|&(b, u)| to_xy(b, u.min(p.r_max))).collect();
+        let (b0, b1) = (curve[0].0, curve[curve.len() - 1].0);
+        let steps = ((b1 - b0).ceil() as usize).max(1);
+        poly.extend((0..=steps).rev().map(|i| to_xy(b0 + (b1 - b0) * i as f64 / steps as f64, p.r_max)));
         chart
-            .draw_series(std::iter::once(Polygon::new(ring(p.r_max), UNSAFE.mix(0.55).filled())))
-            .map_err(err)?;
-        let inner: Vec<(f64, f64)> = p.envelope.iter().map(|&(b, u)| to_xy(b, u)).collect();
-        chart
-            .draw_series(std::iter::once(Polygon::new(inner, WHITE.filled())))
+            .draw_series(std::iter::once(Polygon::new(poly, unsafe_fill)))
             .map_err(err)?;
     }
     // Rings every 5 m/s with their labels, spokes every 30°.
-    let grid = RGBColor(170, 170, 170);
-    let mut ring_r = 5.0;
+    let grid = RGBColor(150, 150, 150);
+    let step = if p.r_max > 40.0 { 10.0 } else { 5.0 };
+    let mut ring_r = step;
     while ring_r <= p.r_max + 1e-9 {
         chart
             .draw_series(std::iter::once(PathElement::new(ring(ring_r), grid.stroke_width(1))))
             .map_err(err)?;
-        let at = to_xy(15.0, ring_r);
         chart
             .draw_series(std::iter::once(Text::new(
                 format!("{ring_r:.0}"),
-                at,
-                (FAMILY, 13).into_font().color(&RGBColor(90, 90, 90)),
+                to_xy(15.0, ring_r),
+                (FAMILY, 14).into_font().color(&RGBColor(70, 70, 70)),
             )))
             .map_err(err)?;
-        ring_r += 5.0;
+        ring_r += step;
     }
+    let centred = |size| {
+        (FAMILY, size).into_font().color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Center,
+            plotters::style::text_anchor::VPos::Center,
+        ))
+    };
     for k in 0..12 {
         let b = k as f64 * 30.0;
         chart
@@ -449,75 +613,65 @@ fn polar<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Polar) -> Result
                 grid.stroke_width(1),
             )))
             .map_err(err)?;
-        let (x, y) = to_xy(b, p.r_max * 1.09);
         chart
             .draw_series(std::iter::once(Text::new(
                 format!("{b:.0}°"),
-                (x, y),
-                (FAMILY, 15)
-                    .into_font()
-                    .color(&BLACK)
-                    .pos(plotters::style::text_anchor::Pos::new(
-                        plotters::style::text_anchor::HPos::Center,
-                        plotters::style::text_anchor::VPos::Center,
-                    )),
+                to_xy(b, p.r_max * 1.08),
+                centred(15),
             )))
             .map_err(err)?;
     }
+    let mut entries = Vec::new();
     for (i, (label, pts)) in p.series.iter().enumerate() {
         let c = colour(i);
-        let xy: Vec<(f64, f64)> = pts.iter().map(|&(b, u)| to_xy(b, u)).collect();
-        let mut closed = xy.clone();
-        if let Some(&first) = xy.first() {
-            closed.push(first);
-        }
         let style = c.stroke_width(3);
-        if i % 2 == 1 {
-            chart
-                .draw_series(DashedLineSeries::new(closed, 8, 5, style))
-                .map_err(err)?;
-        } else {
-            chart
-                .draw_series(LineSeries::new(closed, style))
-                .map_err(err)?;
+        for run in runs(pts) {
+            let xy: Vec<(f64, f64)> = arc(&run).iter().map(|&(b, u)| to_xy(b, u)).collect();
+            if i % 2 == 1 {
+                chart
+                    .draw_series(DashedLineSeries::new(xy, 8, 5, style))
+                    .map_err(err)?;
+            } else {
+                chart.draw_series(LineSeries::new(xy, style)).map_err(err)?;
+            }
         }
         let m = marker(i);
         let fill = c.filled();
         chart
-            .draw_series(
-                xy.iter()
-                    .map(|&pt| EmptyElement::at(pt) + marker_element::<DB>(m, (0, 0), 5, fill)),
-            )
-            .map_err(err)?
-            .label(label)
-            .legend(move |(x, y)| {
-                EmptyElement::at((x, y))
-                    + PathElement::new(vec![(0, 0), (20, 0)], style)
-                    + marker_element::<DB>(m, (10, 0), 5, fill)
-            });
+            .draw_series(pts.iter().map(|&(b, u)| {
+                EmptyElement::at(to_xy(b, u)) + marker_element::<DB>(m, (0, 0), 5, fill)
+            }))
+            .map_err(err)?;
+        entries.push(Entry {
+            label: label.clone(),
+            mark: Mark::Line {
+                colour: c,
+                dashed: i % 2 == 1,
+                width: 3,
+                marker: Some(m),
+            },
+        });
     }
-    chart
-        .draw_series(std::iter::once(Rectangle::new(
-            [(-r * 0.0, -r * 0.0), (0.0, 0.0)],
-            UNSAFE.mix(0.55).filled(),
-        )))
-        .map_err(err)?
-        .label("unsafe: U_3s above U_c")
-        .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], UNSAFE.mix(0.55).filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::Coordinate(side + 70, 60))
-        .label_font((FAMILY, 15))
-        .background_style(WHITE)
-        .border_style(RGBColor(150, 150, 150))
-        .draw()
-        .map_err(err)?;
-    let note = "radius: admissible 3-s gust U_c, m/s; angle: wind incidence β, clockwise from the top";
-    area.draw(&Text::new(
-        note,
-        (10, h as i32 - 78),
-        (FAMILY, 14).into_font().color(&RGBColor(60, 60, 60)),
-    ))
-    .map_err(err)?;
+    entries.push(Entry {
+        label: "unsafe: gust above U_c".into(),
+        mark: Mark::Fill(UNSAFE, 0.6),
+    });
+    legend(&right, &entries, 40)?;
+    let notes = [
+        "radius: admissible 3-s gust U_c (m/s)",
+        "angle: wind incidence β, clockwise",
+        "from the top; white sectors: β not",
+        "computed",
+    ];
+    for (i, n) in notes.iter().enumerate() {
+        right
+            .draw(&Text::new(
+                *n,
+                (8, 60 + entries.len() as i32 * 24 + 20 + i as i32 * 20),
+                (FAMILY, 14).into_font().color(&RGBColor(60, 60, 60)),
+            ))
+            .map_err(err)?;
+    }
+    let _ = bottom;
     Ok(())
 }
