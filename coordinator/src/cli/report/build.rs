@@ -30,7 +30,11 @@ pub struct Fig {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Group {
     /// The rows of one (β, lane, vehicle).
-    Case { beta: f64, lane: i64, vehicle: String },
+    Case {
+        beta: f64,
+        lane: i64,
+        vehicle: String,
+    },
     /// The rows of one driving speed (km/h) and vehicle.
     Speed { kmh: f64, vehicle: String },
 }
@@ -44,7 +48,13 @@ fn milli(x: f64) -> i64 {
 /// A file-name-safe form of a vehicle name.
 fn slug(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect()
 }
 
@@ -74,10 +84,7 @@ fn cases<'a>(t: &'a Table) -> Cases<'a> {
             .1
             .push(r);
     }
-    order
-        .into_iter()
-        .filter_map(|k| by.remove(&k))
-        .collect()
+    order.into_iter().filter_map(|k| by.remove(&k)).collect()
 }
 
 /// Rows of one case grouped by gust level, in gust order: (U_3s, rows).
@@ -85,7 +92,10 @@ fn by_gust<'a>(t: &Table, rows: &[&'a Vec<Cell>]) -> Vec<(f64, Vec<&'a Vec<Cell>
     let mut by: BTreeMap<i64, (f64, Vec<&'a Vec<Cell>>)> = BTreeMap::new();
     for r in rows {
         let u = t.num(r, "u3s_m_s").unwrap_or(f64::NAN);
-        by.entry(milli(u)).or_insert_with(|| (u, Vec::new())).1.push(r);
+        by.entry(milli(u))
+            .or_insert_with(|| (u, Vec::new()))
+            .1
+            .push(r);
     }
     by.into_values().collect()
 }
@@ -115,7 +125,11 @@ fn padded(lo: f64, hi: f64) -> (f64, f64) {
 }
 
 /// Every figure of the report.
-pub fn figures(tables: &[Table], protocol: Option<&[ProtocolRow]>, o: &Options) -> Result<Vec<Fig>> {
+pub fn figures(
+    tables: &[Table],
+    protocol: Option<&[ProtocolRow]>,
+    o: &Options,
+) -> Result<Vec<Fig>> {
     let mut out = Vec::new();
     if let Some(t) = find(tables, "cwc") {
         out.extend(cwc_figures(t, protocol, o));
@@ -137,7 +151,12 @@ pub fn figures(tables: &[Table], protocol: Option<&[ProtocolRow]>, o: &Options) 
 
 /// The protocol's allowed (gust, speed) region at β as a staircase polygon: a speed is allowed up to
 /// the highest gust of the rows at that speed or faster, clamped to the axes `x`, `y`.
-fn protocol_region(p: &[ProtocolRow], beta: f64, x: (f64, f64), y: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+fn protocol_region(
+    p: &[ProtocolRow],
+    beta: f64,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> Option<Vec<(f64, f64)>> {
     let mut rows: Vec<(f64, f64)> = p
         .iter()
         .filter(|r| r.applies(beta))
@@ -305,7 +324,10 @@ fn bootstrap_figures(t: &Table, scatter: Option<&Table>, o: &Options) -> Vec<Fig
                 opacity: 0.15,
                 label: None,
             });
-            if let (Some(s), Some((_, d))) = (scatter, dot_levels.iter().find(|(g, _)| milli(*g) == milli(*u))) {
+            if let (Some(s), Some((_, d))) = (
+                scatter,
+                dot_levels.iter().find(|(g, _)| milli(*g) == milli(*u)),
+            ) {
                 let points: Vec<(f64, f64)> = d
                     .iter()
                     .filter_map(|r| Some((s.num(r, "n_r")?, s.num(r, "replicate_mean_kmh")?)))
@@ -321,7 +343,10 @@ fn bootstrap_figures(t: &Table, scatter: Option<&Table>, o: &Options) -> Vec<Fig
             }
             for edge in [2usize, 3] {
                 layers.push(Layer::Line {
-                    points: pts.iter().map(|p| (p.0, if edge == 2 { p.2 } else { p.3 })).collect(),
+                    points: pts
+                        .iter()
+                        .map(|p| (p.0, if edge == 2 { p.2 } else { p.3 }))
+                        .collect(),
                     colour: c,
                     dashed: true,
                     width: 1,
@@ -488,7 +513,10 @@ fn w95_figures(curve: &Table, t2: &Table, o: &Options) -> Vec<Fig> {
             marker: None,
             label: Some("fit Ŵ95 = a / √N_r (Eq. 9)".into()),
         });
-        let title = format!("Normalised 95 % width Ŵ95, {}", case_title(beta, lane, &vehicle));
+        let title = format!(
+            "Normalised 95 % width Ŵ95, {}",
+            case_title(beta, lane, &vehicle)
+        );
         figs.push(Fig {
             name: case_name("w95", beta, lane, &vehicle),
             shows: format!(
@@ -580,7 +608,10 @@ fn probability_figures(t: &Table) -> Vec<Fig> {
                 layers,
             });
         }
-        let title = format!("Accident probabilities, {}", case_title(beta, lane, &vehicle));
+        let title = format!(
+            "Accident probabilities, {}",
+            case_title(beta, lane, &vehicle)
+        );
         figs.push(Fig {
             name: case_name("probabilities", beta, lane, &vehicle),
             shows: format!(
@@ -626,7 +657,10 @@ fn polar_figures(t: &Table, o: &Options) -> Vec<Fig> {
                 else {
                     continue;
                 };
-                by_lane.entry(l as i64).or_default().insert(milli(b), (b, u));
+                by_lane
+                    .entry(l as i64)
+                    .or_default()
+                    .insert(milli(b), (b, u));
                 let e = env.entry(milli(b)).or_insert((b, u));
                 e.1 = e.1.min(u);
             }

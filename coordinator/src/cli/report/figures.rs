@@ -21,9 +21,8 @@ const FAMILY: &str = "sans-serif";
 /// Registers the committed font once.
 pub fn register_font() -> Result<()> {
     static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok = *DONE.get_or_init(|| {
-        plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok()
-    });
+    let ok = *DONE
+        .get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
     if ok {
         Ok(())
     } else {
@@ -57,7 +56,12 @@ pub enum Marker {
 
 /// Marker of series `i`.
 pub fn marker(i: usize) -> Marker {
-    [Marker::Circle, Marker::Square, Marker::Triangle, Marker::Cross][i % 4]
+    [
+        Marker::Circle,
+        Marker::Square,
+        Marker::Triangle,
+        Marker::Cross,
+    ][i % 4]
 }
 
 /// Colour of series `i`.
@@ -228,9 +232,15 @@ fn marker_element<DB: DrawingBackend>(
     let s = size as i32;
     match m {
         Marker::Circle => Circle::new(at, s, style).into_dyn(),
-        Marker::Square => Rectangle::new([(at.0 - s, at.1 - s), (at.0 + s, at.1 + s)], style).into_dyn(),
+        Marker::Square => {
+            Rectangle::new([(at.0 - s, at.1 - s), (at.0 + s, at.1 + s)], style).into_dyn()
+        }
         Marker::Triangle => Polygon::new(
-            vec![(at.0, at.1 - s - 1), (at.0 - s - 1, at.1 + s), (at.0 + s + 1, at.1 + s)],
+            vec![
+                (at.0, at.1 - s - 1),
+                (at.0 - s - 1, at.1 + s),
+                (at.0 + s + 1, at.1 + s),
+            ],
             style,
         )
         .into_dyn(),
@@ -324,7 +334,11 @@ fn legend_entries<'a>(layers: impl Iterator<Item = &'a Layer>) -> Vec<Entry> {
 }
 
 /// Draws the legend in its own area, one entry per line from `top` px.
-fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry], top: i32) -> Result<()> {
+fn legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+    top: i32,
+) -> Result<()> {
     let line_h = 24;
     let x = 8;
     let (w, _) = area.dim_in_pixel();
@@ -338,8 +352,11 @@ fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry], 
         let y = top + i as i32 * line_h + 4;
         match &e.mark {
             Mark::Fill(c, o) => {
-                area.draw(&Rectangle::new([(x, y - 7), (x + 26, y + 7)], c.mix(*o).filled()))
-                    .map_err(err)?;
+                area.draw(&Rectangle::new(
+                    [(x, y - 7), (x + 26, y + 7)],
+                    c.mix(*o).filled(),
+                ))
+                .map_err(err)?;
             }
             Mark::Line {
                 colour,
@@ -350,8 +367,11 @@ fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry], 
                 let style = colour.stroke_width(*width);
                 if *dashed {
                     for (a, b) in [(0, 8), (13, 21)] {
-                        area.draw(&PathElement::new(vec![(x + a, y), (x + b.min(26), y)], style))
-                            .map_err(err)?;
+                        area.draw(&PathElement::new(
+                            vec![(x + a, y), (x + b.min(26), y)],
+                            style,
+                        ))
+                        .map_err(err)?;
                     }
                     area.draw(&PathElement::new(vec![(x + 26, y), (x + 26, y)], style))
                         .map_err(err)?;
@@ -365,7 +385,11 @@ fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry], 
                 }
             }
             Mark::Point(c, m, filled) => {
-                let style = if *filled { c.filled() } else { c.stroke_width(1) };
+                let style = if *filled {
+                    c.filled()
+                } else {
+                    c.stroke_width(1)
+                };
                 area.draw(&marker_element::<DB>(*m, (x + 13, y), 4, style))
                     .map_err(err)?;
             }
@@ -373,12 +397,13 @@ fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry], 
         area.draw(&Text::new(
             e.label.clone(),
             (x + 36, y),
-            (FAMILY, 15).into_font().color(&BLACK).pos(
-                plotters::style::text_anchor::Pos::new(
+            (FAMILY, 15)
+                .into_font()
+                .color(&BLACK)
+                .pos(plotters::style::text_anchor::Pos::new(
                     plotters::style::text_anchor::HPos::Left,
                     plotters::style::text_anchor::VPos::Center,
-                ),
-            ),
+                )),
         ))
         .map_err(err)?;
     }
@@ -453,7 +478,10 @@ where
                 let mut poly: Vec<(f64, f64)> = x.iter().copied().zip(hi.iter().copied()).collect();
                 poly.extend(x.iter().copied().zip(lo.iter().copied()).rev());
                 chart
-                    .draw_series(std::iter::once(Polygon::new(poly, colour.mix(*opacity).filled())))
+                    .draw_series(std::iter::once(Polygon::new(
+                        poly,
+                        colour.mix(*opacity).filled(),
+                    )))
                     .map_err(err)?;
             }
             Layer::Line {
@@ -562,9 +590,8 @@ fn polar<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Polar) -> Result
         .margin(4)
         .build_cartesian_2d(-r..r, -r..r)
         .map_err(err)?;
-    let ring = |radius: f64| -> Vec<(f64, f64)> {
-        (0..=360).map(|i| to_xy(i as f64, radius)).collect()
-    };
+    let ring =
+        |radius: f64| -> Vec<(f64, f64)> { (0..=360).map(|i| to_xy(i as f64, radius)).collect() };
     let unsafe_fill = UNSAFE.mix(0.6).filled();
     // The unsafe region: for every run of computed β, from the lowest lane's U_c to the outer ring.
     for run in runs(&p.envelope) {
@@ -574,10 +601,17 @@ fn polar<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Polar) -> Result
         let mut curve = vec![(first.0 - POLAR_HALF_SECTOR, first.1)];
         curve.extend(arc(&run));
         curve.push((last.0 + POLAR_HALF_SECTOR, last.1));
-        let mut poly: Vec<(f64, f64)> = curve.iter().map(|&(b, u)| to_xy(b, u.min(p.r_max))).collect();
+        let mut poly: Vec<(f64, f64)> = curve
+            .iter()
+            .map(|&(b, u)| to_xy(b, u.min(p.r_max)))
+            .collect();
         let (b0, b1) = (curve[0].0, curve[curve.len() - 1].0);
         let steps = ((b1 - b0).ceil() as usize).max(1);
-        poly.extend((0..=steps).rev().map(|i| to_xy(b0 + (b1 - b0) * i as f64 / steps as f64, p.r_max)));
+        poly.extend(
+            (0..=steps)
+                .rev()
+                .map(|i| to_xy(b0 + (b1 - b0) * i as f64 / steps as f64, p.r_max)),
+        );
         chart
             .draw_series(std::iter::once(Polygon::new(poly, unsafe_fill)))
             .map_err(err)?;
@@ -588,7 +622,10 @@ fn polar<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Polar) -> Result
     let mut ring_r = step;
     while ring_r <= p.r_max + 1e-9 {
         chart
-            .draw_series(std::iter::once(PathElement::new(ring(ring_r), grid.stroke_width(1))))
+            .draw_series(std::iter::once(PathElement::new(
+                ring(ring_r),
+                grid.stroke_width(1),
+            )))
             .map_err(err)?;
         chart
             .draw_series(std::iter::once(Text::new(
@@ -600,10 +637,13 @@ fn polar<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Polar) -> Result
         ring_r += step;
     }
     let centred = |size| {
-        (FAMILY, size).into_font().color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
-            plotters::style::text_anchor::HPos::Center,
-            plotters::style::text_anchor::VPos::Center,
-        ))
+        (FAMILY, size)
+            .into_font()
+            .color(&BLACK)
+            .pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Center,
+            ))
     };
     for k in 0..12 {
         let b = k as f64 * 30.0;

@@ -32,7 +32,15 @@ fn cell(c: &Cell) -> String {
 /// The columns shown beside a figure of `table`.
 fn shown(table: &str) -> &'static [&'static str] {
     match table {
-        "cwc" => &["u3s_m_s", "records", "mean_vc_kmh", "sd_vc_kmh", "k", "lower_vc_kmh", "note"],
+        "cwc" => &[
+            "u3s_m_s",
+            "records",
+            "mean_vc_kmh",
+            "sd_vc_kmh",
+            "k",
+            "lower_vc_kmh",
+            "note",
+        ],
         "bootstrap" => &[
             "u3s_m_s",
             "n_r",
@@ -65,7 +73,15 @@ fn shown(table: &str) -> &'static [&'static str] {
             "eta_s_share",
             "eta_y_share",
         ],
-        "uc" => &["beta_deg", "lane", "from_beta_deg", "from_lane", "u_c_m_s", "reading", "records"],
+        "uc" => &[
+            "beta_deg",
+            "lane",
+            "from_beta_deg",
+            "from_lane",
+            "u_c_m_s",
+            "reading",
+            "records",
+        ],
         _ => &[],
     }
 }
@@ -73,7 +89,11 @@ fn shown(table: &str) -> &'static [&'static str] {
 fn in_group(t: &Table, r: &[Cell], g: &Group) -> bool {
     let close = |a: Option<f64>, b: f64| a.is_some_and(|a| (a - b).abs() < 1e-6);
     match g {
-        Group::Case { beta, lane, vehicle } => {
+        Group::Case {
+            beta,
+            lane,
+            vehicle,
+        } => {
             close(t.num(r, "beta_deg"), *beta)
                 && close(t.num(r, "lane"), *lane as f64)
                 && t.text(r, "vehicle") == *vehicle
@@ -198,7 +218,10 @@ pub fn index(info: &CampaignInfo, tables: &[Table], figs: &[Fig], o: &Options) -
     let sections = [
         ("cwc", "Critical wind curves (Figs 7, 11, 12)"),
         ("bootstrap", "Bootstrap of V_c against N_r (Figs 8, 9)"),
-        ("table2", "Ŵ95 against N_r with the fits of Eqs. 8–9 (Fig. 10, Table 2)"),
+        (
+            "table2",
+            "Ŵ95 against N_r with the fits of Eqs. 8–9 (Fig. 10, Table 2)",
+        ),
         ("probabilities", "Accident probabilities per mode"),
         ("uc", "Admissible gust U_c(β) (Fig. 13)"),
     ];

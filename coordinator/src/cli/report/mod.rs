@@ -233,8 +233,7 @@ fn render_all(out: &Path, figs: &[build::Fig], o: &Options) -> Result<Vec<FileEn
             let mut files = Vec::new();
             if o.svg {
                 let path = format!("figures/{}.svg", f.name);
-                let text = figures::svg(&f.figure)
-                    .with_context(|| format!("figure {}", f.name))?;
+                let text = figures::svg(&f.figure).with_context(|| format!("figure {}", f.name))?;
                 write_file(&out.join(&path), text.as_bytes())?;
                 files.push(FileEntry {
                     path,

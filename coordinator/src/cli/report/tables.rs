@@ -89,9 +89,10 @@ pub async fn gather(
     tables.push(Table {
         name: "vc",
         title: "V_c sets".into(),
-        shows: "the critical driving speed V_c of every decided (scenario, record): the sample each \
+        shows:
+            "the critical driving speed V_c of every decided (scenario, record): the sample each \
                 statistic rests on"
-            .into(),
+                .into(),
         query: "wvbi results --vc".into(),
         columns: crate::cli::results::VC_COLUMNS.to_vec(),
         rows: vc
@@ -172,12 +173,15 @@ pub async fn gather(
     n_rs.sort_unstable();
     n_rs.dedup();
     for n in n_rs.into_iter().filter(|&n| n >= 1) {
-        let rows = crate::cli::stats::replicate_rows(&vc, campaign.spec.seed, o.replicates, Some(n))?;
+        let rows =
+            crate::cli::stats::replicate_rows(&vc, campaign.spec.seed, o.replicates, Some(n))?;
         scatter.extend(rows);
     }
     // The first replicates of each (scenario, N_r), in draw order; then sorted by scenario and N_r.
     let rep_col = 7;
-    scatter.retain(|r| matches!(r.get(rep_col), Some(Cell::UInt(i)) if (*i as usize) < o.scatter_replicates));
+    scatter.retain(
+        |r| matches!(r.get(rep_col), Some(Cell::UInt(i)) if (*i as usize) < o.scatter_replicates),
+    );
     scatter.sort_by(|a, b| {
         let key = |r: &Vec<Cell>| match (&r[0], &r[6], &r[7]) {
             (Cell::Int(s), Cell::UInt(n), Cell::UInt(i)) => (*s, *n, *i),
