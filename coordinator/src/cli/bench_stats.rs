@@ -245,6 +245,54 @@ fn spread(mut v: Vec<f64>) -> (f64, f64, f64) {
     (med, v[0], v[n - 1])
 }
 
+/// Writes the synthetic finished paper campaign into the new database `db` (its V_c are `records`,
+/// checked) and lets a coordinator start and stop on it, so its statistics keeper stores the curves.
+/// Returns the jobs and results written and the seconds the two steps took.
+pub(super) async fn paper_database(
+    db: &Path,
+    records: &[CriticalRecord],
+) -> Result<(usize, usize, f64, f64)> {
+    let src = CampaignSources::embedded_paper();
+    let campaign = src.build()?;
+    let ex = store::expand(&campaign)?;
+    let t = Instant::now();
+    let store = Arc::new(store::SqliteStore::open_coordinator(db).await?);
+    let loaded = service::prepare(&*store, &src, &campaign, false)
+        .await?
+        .loaded;
+    let (jobs, results) = write_ladders(&*store, &loaded).await?;
+    let build_s = t.elapsed().as_secs_f64();
+    if store.critical_speeds(&Filter::default()).await? != records {
+        bail!("the store's V_c are not the synthetic ones");
+    }
+    let t = Instant::now();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let running = CoordinatorBuilder::new(
+        store.clone(),
+        store.load().await?,
+        service::policy_of(&campaign),
+    )
+    .start(listener)
+    .await?;
+    running.stop().await?;
+    let fill_s = t.elapsed().as_secs_f64();
+    let stored_curves = store.statistics(&Filter::default()).await?.len();
+    store.close().await;
+    if stored_curves != ex.scenarios.len() {
+        bail!(
+            "the coordinator stored {stored_curves} curves for {} scenarios",
+            ex.scenarios.len()
+        );
+    }
+    Ok((jobs, results, build_s, fill_s))
+}
+
+/// The synthetic V_c of the embedded paper campaign (see the module's opening).
+pub(super) fn paper_records() -> Result<Vec<CriticalRecord>> {
+    let campaign = CampaignSources::embedded_paper().build()?;
+    Ok(synthetic_records(&store::expand(&campaign)?))
+}
+
 /// `wvbi bench stats`: `repeats` runs of each timing (the median is reported); `keep_db`: build the
 /// database there (a new file) and leave it.
 pub fn bench_stats(repeats: usize, keep_db: Option<PathBuf>, json: bool) -> Result<()> {
@@ -281,40 +329,9 @@ pub fn bench_stats(repeats: usize, keep_db: Option<PathBuf>, json: bool) -> Resu
         None => dir.path().join("paper.wvbi.sqlite"),
     };
     let rt = super::db::runtime()?;
-    let (jobs, results, build_s, fill_s, stored_curves) = rt.block_on(async {
-        let t = Instant::now();
-        let store = Arc::new(store::SqliteStore::open_coordinator(&db).await?);
-        let loaded = service::prepare(&*store, &src, &campaign, false)
-            .await?
-            .loaded;
-        let (jobs, results) = write_ladders(&*store, &loaded).await?;
-        let build_s = t.elapsed().as_secs_f64();
-        if store.critical_speeds(&Filter::default()).await? != records {
-            bail!("the store's V_c are not the synthetic ones");
-        }
-        // A coordinator starts on the finished campaign and stops: its statistics keeper stores the
-        // curves.
-        let t = Instant::now();
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-        let running = CoordinatorBuilder::new(
-            store.clone(),
-            store.load().await?,
-            service::policy_of(&campaign),
-        )
-        .start(listener)
-        .await?;
-        running.stop().await?;
-        let fill_s = t.elapsed().as_secs_f64();
-        let stored_curves = store.statistics(&Filter::default()).await?.len();
-        store.close().await;
-        anyhow::Ok((jobs, results, build_s, fill_s, stored_curves))
-    })?;
-    if stored_curves != ex.scenarios.len() {
-        bail!(
-            "the coordinator stored {stored_curves} curves for {} scenarios",
-            ex.scenarios.len()
-        );
-    }
+    let (jobs, results, build_s, fill_s) = rt.block_on(paper_database(&db, &records))?;
+    // paper_database checks that the coordinator stored one curve per scenario.
+    let stored_curves = ex.scenarios.len();
     let (mut from_store, mut now) = (Vec::new(), Vec::new());
     let mut outputs = Vec::new();
     for _ in 0..repeats {

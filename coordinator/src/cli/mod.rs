@@ -6,6 +6,7 @@
 pub mod output;
 mod bench;
 mod bench_farm;
+mod bench_report;
 mod bench_stats;
 mod bridge;
 mod db;
@@ -276,6 +277,18 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// `wvbi report` at the paper's size: every table and figure of a finished synthetic campaign of
+    /// 120 scenarios × 100 records, on one thread.
+    Report {
+        /// Reports to time (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Keep the last report in this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Stochastic inputs of the paper's case on one thread.
     Inputs {
         /// Campaign file (default: the embedded examples/paper.toml).
@@ -479,6 +492,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             which: BenchCommand::Stats { repeats, db, json },
         } => bench_stats::bench_stats(repeats.max(1), db, json),
+        Command::Bench {
+            which: BenchCommand::Report { repeats, out, json },
+        } => bench_report::bench_report(repeats.max(1), out, json),
         Command::BenchWorker {
             coordinator,
             token,

@@ -65,12 +65,12 @@ fn num_text(v: f64) -> String {
 }
 
 /// The (β, lane, vehicle) cases of a table, in its row order, with their rows.
-type Cases<'a> = Vec<((f64, i64, String), Vec<&'a Vec<Cell>>)>;
+type Case<'a> = ((f64, i64, String), Vec<&'a Vec<Cell>>);
+type Cases<'a> = Vec<Case<'a>>;
 
 fn cases<'a>(t: &'a Table) -> Cases<'a> {
     let mut order: Vec<(i64, i64, String)> = Vec::new();
-    let mut by: BTreeMap<(i64, i64, String), ((f64, i64, String), Vec<&'a Vec<Cell>>)> =
-        BTreeMap::new();
+    let mut by: BTreeMap<(i64, i64, String), Case<'a>> = BTreeMap::new();
     for r in &t.rows {
         let beta = t.num(r, "beta_deg").unwrap_or(f64::NAN);
         let lane = t.num(r, "lane").unwrap_or(0.0) as i64;

@@ -168,7 +168,7 @@ pub fn index(info: &CampaignInfo, tables: &[Table], figs: &[Fig], o: &Options) -
          <tr><th>records decided (V_c known)</th><td>{} of {}</td></tr>\
          <tr><th>jobs</th><td>{} total: {} done, {} skipped, {} open, {} failed, {} held back</td></tr>\
          <tr><th>options</th><td>k = {}, driving speeds {} mph, B = {}, target Ŵ95 = {}</td></tr>\
-         </tbody></table>\n",
+         </tbody></table>",
         esc(&info.name),
         info.seed,
         esc(&info.hash),
@@ -192,6 +192,7 @@ pub fn index(info: &CampaignInfo, tables: &[Table], figs: &[Fig], o: &Options) -
         o.replicates,
         o.target_w95,
     );
+    s.push('\n');
     if info.complete {
         s.push_str("<p class=\"done\">The campaign is finished: every figure and table rests on all its records.</p>\n");
     } else {

@@ -134,13 +134,7 @@ pub fn report(a: ReportArgs) -> Result<()> {
         target_w95: a.target_w95,
         scatter_replicates: a.scatter_replicates,
     };
-    let (info, tables) = super::db::runtime()?.block_on(async {
-        let store = super::db::open(&db).await?;
-        let r = tables::gather(&store, &db, &options, protocol.as_deref()).await;
-        wvbi_coordinator::store::CampaignStore::close(&store).await;
-        r
-    })?;
-    let files = write(&a.out, &info, &tables, protocol.as_deref(), &options)?;
+    let (info, tables, files) = build_report(&db, &a.out, &options, protocol.as_deref())?;
     let figures = files.iter().filter(|f| f.kind == "figure").count();
     let table_files = files.iter().filter(|f| f.kind == "table").count();
     outln!(
@@ -156,6 +150,23 @@ pub fn report(a: ReportArgs) -> Result<()> {
         }
     );
     Ok(())
+}
+
+/// Reads `db` and writes the whole report into `out`: the campaign, the tables and the files written.
+pub fn build_report(
+    db: &Path,
+    out: &Path,
+    options: &Options,
+    protocol: Option<&[super::protocol::ProtocolRow]>,
+) -> Result<(CampaignInfo, Vec<Table>, Vec<FileEntry>)> {
+    let (info, tables) = super::db::runtime()?.block_on(async {
+        let store = super::db::open(db).await?;
+        let r = tables::gather(&store, db, options, protocol).await;
+        wvbi_coordinator::store::CampaignStore::close(&store).await;
+        r
+    })?;
+    let files = write(out, &info, &tables, protocol, options)?;
+    Ok((info, tables, files))
 }
 
 /// Writes the whole report into `out` from the gathered tables; returns the files written (the
