@@ -6,6 +6,7 @@
 pub mod output;
 mod bench;
 mod bench_farm;
+mod bench_report;
 mod bench_stats;
 mod bridge;
 mod db;
@@ -14,6 +15,7 @@ mod npy;
 mod plan;
 mod probabilities;
 mod protocol;
+mod report;
 mod results;
 mod retry;
 mod run;
@@ -79,6 +81,8 @@ enum Command {
     Status(status::StatusArgs),
     /// Stored results: η maxima per job, or with --vc the critical speed V_c per record.
     Results(results::ResultsArgs),
+    /// The paper's tables and figures from a campaign database, in one folder with an index page.
+    Report(report::ReportArgs),
     /// Jobs parked as failed, with their errors.
     Failed(results::FailedArgs),
     /// Put jobs parked as failed back in the queue (the running coordinator, or the next one to start,
@@ -270,6 +274,18 @@ enum BenchCommand {
         /// `wvbi results --db`.
         #[arg(long)]
         db: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// `wvbi report` at the paper's size: every table and figure of a finished synthetic campaign of
+    /// 120 scenarios × 100 records, on one thread.
+    Report {
+        /// Reports to time (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Keep the last report in this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -476,6 +492,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             which: BenchCommand::Stats { repeats, db, json },
         } => bench_stats::bench_stats(repeats.max(1), db, json),
+        Command::Bench {
+            which: BenchCommand::Report { repeats, out, json },
+        } => bench_report::bench_report(repeats.max(1), out, json),
         Command::BenchWorker {
             coordinator,
             token,
@@ -485,6 +504,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Serve(a) => serve::serve(a),
         Command::Status(a) => status::status(a),
         Command::Results(a) => results::results(a),
+        Command::Report(a) => report::report(a),
         Command::Failed(a) => results::failed(a),
         Command::Retry(a) => retry::retry(a),
         Command::Backup(a) => retry::backup(a),
