@@ -210,7 +210,11 @@ async fn drive(
             }
         }
         let c = running.shared.counts();
-        let total = c.open() + c.finished();
+        // Records an adaptive design holds back are not work to do (until it releases them).
+        let held = running.shared.held_jobs();
+        let total = (c.open() + c.finished())
+            .saturating_sub(held)
+            .max(c.finished());
         bar.set_length((total - done0) as u64);
         bar.set_position((c.finished() - done0) as u64);
         bar.set_message(if c.failed > 0 {

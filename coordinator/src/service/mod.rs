@@ -134,6 +134,12 @@ impl Shared {
     pub fn counts(&self) -> store::StateCounts {
         self.lock().sched.counts()
     }
+
+    /// Jobs an adaptive design holds back now (counted as waiting in [`Shared::counts`]; they do not
+    /// run unless the estimates release them).
+    pub fn held_jobs(&self) -> usize {
+        self.lock().sched.held_jobs()
+    }
 }
 
 /// TLS files for `serve`.
