@@ -21,6 +21,7 @@ mod retry;
 mod run;
 mod serve;
 mod simulate;
+mod simulate_plot;
 mod stats;
 mod status;
 
@@ -236,6 +237,10 @@ struct SimulateArgs {
     out: Option<PathBuf>,
     #[arg(long)]
     summary_json: Option<PathBuf>,
+    /// Draw the crossing (tyre reactions and accident ratios against the vehicle's position, as the
+    /// paper's Figs 5 and 6) to FILE.svg or FILE.png; the extension chooses the format.
+    #[arg(long, value_name = "FILE.svg|png")]
+    plot: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -394,13 +399,26 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bridge {
             which: BridgeCommand::Info { modes },
         } => bridge::info(&modes),
-        Command::Simulate(a) if a.job.is_some() => simulate::replay(
-            a.db,
-            a.job.unwrap_or(0),
-            a.out.as_deref(),
-            a.summary_json.as_deref(),
-        ),
+        Command::Simulate(a) if a.job.is_some() => {
+            let plot = a
+                .plot
+                .as_deref()
+                .map(simulate_plot::PlotTarget::new)
+                .transpose()?;
+            simulate::replay(
+                a.db,
+                a.job.unwrap_or(0),
+                a.out.as_deref(),
+                a.summary_json.as_deref(),
+                plot.as_ref(),
+            )
+        }
         Command::Simulate(a) => {
+            let plot = a
+                .plot
+                .as_deref()
+                .map(simulate_plot::PlotTarget::new)
+                .transpose()?;
             let Some(vehicle) = a.vehicle else {
                 anyhow::bail!("give --vehicle (a campaign vehicle's name, or a vehicle file)");
             };
@@ -435,6 +453,7 @@ fn run(cli: Cli) -> Result<()> {
                     probe_names: a.probe_x,
                     out: a.out,
                     summary: a.summary_json,
+                    plot,
                 });
             }
             let Some(bridge) = a.bridge else {
@@ -462,6 +481,7 @@ fn run(cli: Cli) -> Result<()> {
                 probe_names: a.probe_x,
                 out,
                 summary: a.summary_json,
+                plot,
             })
         }
         Command::Bench {

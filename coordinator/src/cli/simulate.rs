@@ -12,6 +12,7 @@ use wvbi_core::vehicle::VehicleFile;
 
 use super::bridge::load_modal;
 use super::npy::{write_atomic, write_json};
+use super::simulate_plot::{plot, speed_text, PlotTarget};
 
 /// Options of the validation form (no wind).
 pub struct ValidationArgs {
@@ -30,6 +31,7 @@ pub struct ValidationArgs {
     pub probe_names: Vec<String>,
     pub out: PathBuf,
     pub summary: Option<PathBuf>,
+    pub plot: Option<PlotTarget>,
 }
 
 /// Reads a road file (see [`RoadTable`]).
@@ -127,6 +129,22 @@ pub fn validation(a: &ValidationArgs) -> Result<()> {
     if let Some(p) = &a.summary {
         write_json(p, &summary(&r, AssessWindow::Crossing, &h, wall))?;
     }
+    if let Some(t) = &a.plot {
+        let name = a.vehicle.file_stem().map_or_else(
+            || a.vehicle.display().to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        );
+        let title = format!(
+            "validation crossing (no wind): {}, {}, {}",
+            a.bridge.file_stem().map_or_else(
+                || a.bridge.display().to_string(),
+                |s| s.to_string_lossy().into_owned()
+            ),
+            name,
+            speed_text(a.speed_mps)
+        );
+        plot(t, &h, &vehicle, &title)?;
+    }
     Ok(())
 }
 
@@ -204,6 +222,7 @@ pub struct CampaignArgs {
     pub probe_names: Vec<String>,
     pub out: Option<PathBuf>,
     pub summary: Option<PathBuf>,
+    pub plot: Option<PlotTarget>,
 }
 
 /// One paper simulation: the campaign's wind, road and vehicle for (β, lane, gust, record, speed).
@@ -286,7 +305,24 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
         s["u_3s_measured"] = serde_json::json!(inputs.wind.u3s_measured);
         write_json(p, &s)?;
     }
+    if let Some(t) = &a.plot {
+        let title = scenario_title(&j.scenario, a.record, a.speed_mps);
+        plot(t, &h, &veh.model, &title)?;
+    }
     Ok(())
+}
+
+/// The figure title of a campaign crossing: β, lane, U_3s, vehicle, speed and record.
+fn scenario_title(s: &wvbi_core::job::Scenario, record: u64, speed_mps: f64) -> String {
+    format!(
+        "β = {}°, lane {}, U_3s = {} m/s, {}, {}, record {}",
+        s.beta_deg,
+        s.lane,
+        s.u3s,
+        s.vehicle,
+        speed_text(speed_mps),
+        record
+    )
 }
 
 /// `wvbi simulate --db DB --job ID`: replays a stored job with its time histories and compares the
@@ -297,6 +333,7 @@ pub fn replay(
     job: u64,
     out: Option<&Path>,
     summary_json: Option<&Path>,
+    plot_to: Option<&PlotTarget>,
 ) -> Result<()> {
     use wvbi_coordinator::store::CampaignStore;
     let db = super::db::find_db(db)?;
@@ -329,15 +366,18 @@ pub fn replay(
         write_history(out, &h)?;
         outln!("wrote {}", out.display());
     }
-    let assess = j
-        .sources
-        .build()
-        .map_err(anyhow::Error::msg)?
-        .spec
-        .solver
-        .assess;
+    let campaign = j.sources.build().map_err(anyhow::Error::msg)?;
+    let assess = campaign.spec.solver.assess;
     if let Some(p) = summary_json {
         write_json(p, &summary(&r, assess, &h, wall))?;
+    }
+    if let Some(t) = plot_to {
+        let veh = campaign.vehicle(&wj.scenario.vehicle)?;
+        let title = format!(
+            "job {job}: {}",
+            scenario_title(&wj.scenario, wj.record, wj.speed_m_s)
+        );
+        plot(t, &h, &veh.model, &title)?;
     }
     let values = |m: [Option<wvbi_core::solver::Maximum>; 4]| m.map(|m| m.map(|m| m.value));
     let got = values(r.crossing.etas());

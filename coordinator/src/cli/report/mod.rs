@@ -10,7 +10,7 @@
 //! Nothing written depends on the time or the machine: the same database gives the same bytes.
 
 mod build;
-mod figures;
+pub(super) mod figures;
 mod html;
 mod tables;
 
