@@ -221,3 +221,67 @@ fn paper_case_campaign_form() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("allowed: vehicle1, vehicle2"));
 }
+
+/// Width and height of a PNG from its IHDR chunk.
+fn png_size(bytes: &[u8]) -> (u32, u32) {
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "not a PNG");
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    (be(&bytes[16..20]), be(&bytes[20..24]))
+}
+
+#[test]
+fn plot_of_one_crossing() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = |plot: &std::path::Path| {
+        run(&[
+            "simulate",
+            "--campaign",
+            "examples/paper.toml",
+            "--beta",
+            "110",
+            "--lane",
+            "4",
+            "--gust",
+            "28.16",
+            "--vehicle",
+            "vehicle1",
+            "--speed-mph",
+            "50",
+            "--record",
+            "0",
+            "--plot",
+            plot.to_str().unwrap(),
+        ])
+    };
+    let svg = dir.path().join("crossing.svg");
+    let o = sim(&svg);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    for want in [
+        "β = 110°, lane 4, U_3s = 28.16 m/s, vehicle1, 80.5 km/h (50.0 mph), record 0",
+        "vehicle position along the deck x (m)",
+        "vertical reaction F_z (kN)",
+        "accident ratio η (-)",
+        "F_z front leeward (wheel 1)",
+        "η = 1: limit of safety",
+    ] {
+        assert!(text.contains(want), "the SVG lacks `{want}`");
+    }
+    // Deterministic: the same crossing gives the same bytes.
+    let again = dir.path().join("again.svg");
+    assert!(sim(&again).status.success());
+    assert_eq!(std::fs::read(&again).unwrap(), text.as_bytes());
+    let png = dir.path().join("crossing.png");
+    let o = sim(&png);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(png_size(&std::fs::read(&png).unwrap()), (1400, 1000));
+    // Any other extension is refused before anything is simulated.
+    let bad = dir.path().join("crossing.pdf");
+    let o = sim(&bad);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("--plot") && e.contains(".svg or .png"), "{e}");
+    assert!(String::from_utf8_lossy(&o.stdout).is_empty(), "simulated anyway");
+    assert!(!bad.exists());
+}
