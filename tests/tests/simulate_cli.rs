@@ -282,6 +282,9 @@ fn plot_of_one_crossing() {
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("--plot") && e.contains(".svg or .png"), "{e}");
-    assert!(String::from_utf8_lossy(&o.stdout).is_empty(), "simulated anyway");
+    assert!(
+        String::from_utf8_lossy(&o.stdout).is_empty(),
+        "simulated anyway"
+    );
     assert!(!bad.exists());
 }
