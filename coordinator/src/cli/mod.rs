@@ -312,10 +312,12 @@ enum BenchCommand {
 pub fn main() {
     let cli = Cli::parse();
     // `serve` logs workers coming and going; the other commands only warnings (and `run` a progress bar).
+    // sqlx warns of every statement over 1 s; reading a large campaign's results legitimately takes
+    // longer, so its per-query timing is not a warning a user should see (WVBI_LOG=sqlx::query=warn).
     let default_filter = if matches!(cli.command, Command::Serve(_)) {
-        "warn,wvbi_coordinator=info"
+        "warn,sqlx::query=error,wvbi_coordinator=info"
     } else {
-        "warn"
+        "warn,sqlx::query=error"
     };
     tracing_subscriber::fmt()
         .with_env_filter(
