@@ -13,7 +13,6 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use wvbi_coordinator::store::CriticalRecord;
-use wvbi_core::seeds::milli;
 use wvbi_core::stats::{
     admissible_gust, critical_wind_curve, opposite_direction_case, AdmissibleGust,
 };
@@ -269,23 +268,6 @@ fn verdict(reading: Option<AdmissibleGust>, max_gust: f64) -> (Verdict, Option<f
     }
 }
 
-/// (β, lane, vehicle) → gust level → (β, U_3s, decided V_c km/h).
-type Curves = BTreeMap<(i64, u32, String), BTreeMap<i64, (f64, f64, Vec<f64>)>>;
-
-fn curves(records: &[CriticalRecord]) -> Curves {
-    let mut by: Curves = BTreeMap::new();
-    for r in records {
-        let k = &r.scenario;
-        by.entry((milli(k.beta_deg), k.lane, k.vehicle.clone()))
-            .or_default()
-            .entry(milli(k.u3s_m_s))
-            .or_insert_with(|| (k.beta_deg, k.u3s_m_s, Vec::new()))
-            .2
-            .push(r.value.kmh);
-    }
-    by
-}
-
 /// The rows of `--protocol`: per (β, lane, vehicle) curve of the decided critical speeds (μ − kσ over
 /// the gust levels with two decided records or more), for the case itself and its opposite direction
 /// on a bridge of `lanes` lanes, one row per protocol row that applies to the case's β, in file order.
@@ -296,7 +278,7 @@ pub fn protocol_rows(
     lanes: u32,
 ) -> Result<Vec<Vec<Cell>>> {
     let mut rows = Vec::new();
-    for ((_, lane, vehicle), levels) in curves(records) {
+    for ((_, lane, vehicle), levels) in super::stats::curves(records) {
         let beta = levels.values().next().map_or(f64::NAN, |l| l.0);
         let usable: Vec<(f64, &[f64])> = levels
             .values()
@@ -349,6 +331,7 @@ pub fn method_line(k: f64) -> String {
 mod tests {
     use super::*;
     use wvbi_coordinator::store::{CriticalValue, ScenarioKey};
+    use wvbi_core::seeds::milli;
 
     fn record(beta: f64, lane: u32, u3s: f64, kmh: f64) -> CriticalRecord {
         CriticalRecord {

@@ -11,6 +11,7 @@ use std::collections::{BTreeMap, HashMap};
 use anyhow::Result;
 use wvbi_coordinator::service::statistics::{bootstrap_seed, scenario_samples, ScenarioSample};
 use wvbi_coordinator::store::{CriticalRecord, SampleFingerprint, ScenarioKey, ScenarioStatistics};
+use wvbi_core::seeds::milli;
 use wvbi_core::stats::{
     bootstrap, bootstrap_many, fit_inverse_sqrt, fit_points, fit_power_law, records_needed,
     AdmissibleGust, BootstrapCurve, BootstrapOptions, RecordsRule,
@@ -557,14 +558,11 @@ const UC_COLUMNS: [&str; 9] = [
     "records",
 ];
 
-/// (β, lane, vehicle) → gust → decided V_c, km/h.
-type Curves = BTreeMap<(i64, u32, String), BTreeMap<i64, (f64, f64, Vec<f64>)>>;
+/// (β, lane, vehicle) → gust level → (β, U_3s, decided V_c km/h).
+pub(super) type Curves = BTreeMap<(i64, u32, String), BTreeMap<i64, (f64, f64, Vec<f64>)>>;
 
-fn milli(x: f64) -> i64 {
-    (x * 1000.0).round() as i64
-}
-
-fn curves(records: &[CriticalRecord]) -> Curves {
+/// The decided critical speeds grouped into critical wind curves (shared by `--cwc` and `--protocol`).
+pub(super) fn curves(records: &[CriticalRecord]) -> Curves {
     let mut by: Curves = BTreeMap::new();
     for r in records {
         let k = &r.scenario;

@@ -6,6 +6,7 @@
 use std::collections::BTreeMap;
 
 use anyhow::Result;
+use wvbi_core::seeds::milli;
 
 use super::figures::{colour, marker, Figure, Layer, Marker, Panel, Polar, PROTOCOL};
 use super::tables::Table;
@@ -40,10 +41,6 @@ pub enum Group {
 }
 
 const KMH_PER_MPH: f64 = 1.609344;
-
-fn milli(x: f64) -> i64 {
-    (x * 1000.0).round() as i64
-}
 
 /// A file-name-safe form of a vehicle name.
 fn slug(s: &str) -> String {
