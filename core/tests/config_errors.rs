@@ -272,3 +272,55 @@ fn records_are_a_number_or_an_adaptive_design_with_named_errors() {
         }
     }
 }
+
+#[test]
+fn lane_tables_are_derived_by_the_named_assumptions_or_refused_with_the_key() {
+    use wvbi_core::CampaignSources;
+    let src = CampaignSources::embedded_paper();
+    let c = src.build().expect("the paper campaign");
+    let v = c.vehicle("vehicle1").unwrap();
+    let (base, lee, win, inner) = (
+        v.aero.at(30.0),
+        v.aero_for(4).at(30.0),
+        v.aero_for(1).at(90.0),
+        v.aero_for(2).at(30.0),
+    );
+    // ψ = 30° is in the skew-headwind regime: Lane 4 gets the leeward gain 1.25 on C_S, C_Y, C_R.
+    assert!(
+        (lee.cs - 1.25 * base.cs).abs() < 1e-12,
+        "{} {}",
+        lee.cs,
+        base.cs
+    );
+    assert!((lee.cr - 1.25 * base.cr).abs() < 1e-12);
+    assert_eq!(lee.cd, base.cd);
+    // ψ = 90° is crosswind: Lane 1 loses 30 % of its side force and gains 20 % of rolling moment.
+    let b90 = v.aero.at(90.0);
+    assert!((win.cs - 0.7 * b90.cs).abs() < 1e-12 && (win.cr - 1.2 * b90.cr).abs() < 1e-12);
+    // Lane 2 has no lane table: the off-bridge one.
+    assert_eq!(inner, base);
+
+    let with = |from: &str, to: &str| {
+        let mut s = src.clone();
+        assert!(s.campaign_text.contains(from), "{from}");
+        s.campaign_text = s.campaign_text.replacen(from, to, 1);
+        s.build().expect_err("must be refused").to_string()
+    };
+    let e = with(
+        "{ lane = 4, derive = \"aero/orwell-lanes.toml\" }",
+        "{ lane = 4, derive = \"aero/orwell-lanes.toml\", file = \"x.csv\" }",
+    );
+    assert!(
+        e.contains("vehicles[0].lane_aero_tables[1]") && e.contains("either `file`"),
+        "{e}"
+    );
+    let e = with(
+        "{ lane = 4, derive = \"aero/orwell-lanes.toml\" }",
+        "{ lane = 3, derive = \"aero/orwell-lanes.toml\" }",
+    );
+    assert_eq!(
+        e,
+        "aero/orwell-lanes.toml: lane 3 is neither in windward.lanes nor in leeward.lanes; lanes \
+         named: 1, 4"
+    );
+}

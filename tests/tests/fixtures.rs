@@ -6,7 +6,9 @@
 //! - `quick-results.csv`, `quick-vc.csv`: `wvbi run examples/quick.toml` then `wvbi results --csv` and
 //!   `wvbi results --vc --csv`;
 //! - `paper-summary.json`: `wvbi simulate --campaign examples/paper.toml --beta 110 --lane 4 --gust 28.16
-//!   --vehicle vehicle1 --speed-mph 50 --record 0 --summary-json S.json`.
+//!   --vehicle vehicle1 --speed-mph 50 --record 0 --summary-json S.json` (regenerated when
+//!   `examples/paper.toml` took Lane 4's table derived by `examples/aero/orwell-lanes.toml`: an input of
+//!   the case changed, not the solver).
 //!
 //! Compared: every physics column (η values with their t, x and mode, V_c, steps, seeds); not the
 //! attempt, worker or wall time. The CI test runs the quick campaign on its first records only (a

@@ -294,3 +294,54 @@ fn bad_campaign_is_refused_and_writes_nothing() {
         "only the input files (campaign, bridge, vehicles folder) remain: {names:?}"
     );
 }
+
+#[test]
+fn aero_prints_the_table_a_lane_gets() {
+    let table = |args: &[&str]| -> Vec<Vec<f64>> {
+        let o = run(args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = String::from_utf8(o.stdout).unwrap();
+        let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+        assert_eq!(lines.next(), Some("psi_deg,C_D,C_S,C_L,C_Y,C_P,C_R"));
+        lines
+            .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+            .collect()
+    };
+    let at = |t: &[Vec<f64>], psi: f64| t.iter().find(|r| r[0] == psi).unwrap().clone();
+    let off = table(&["aero", "examples/paper.toml"]);
+    let lee = table(&["aero", "examples/paper.toml", "--lane", "4"]);
+    let win = table(&[
+        "aero",
+        "examples/paper.toml",
+        "--vehicle",
+        "vehicle2",
+        "--lane",
+        "1",
+    ]);
+    // ψ = 30°: skew headwind, the leeward gain 1.25 on C_S, C_Y, C_R; C_D, C_L, C_P unchanged.
+    let (o, l) = (at(&off, 30.0), at(&lee, 30.0));
+    for (c, f) in [
+        (1, 1.0),
+        (2, 1.25),
+        (3, 1.0),
+        (4, 1.25),
+        (5, 1.0),
+        (6, 1.25),
+    ] {
+        assert!(
+            (l[c] - f * o[c]).abs() < 1e-5,
+            "column {c}: {} vs {}",
+            l[c],
+            o[c]
+        );
+    }
+    // ψ = 90°: crosswind, Lane 1 shielded (C_S × 0.7) with more roll (C_R × 1.2).
+    let (o, w) = (at(&off, 90.0), at(&win, 90.0));
+    assert!((w[2] - 0.7 * o[2]).abs() < 1e-5 && (w[6] - 1.2 * o[6]).abs() < 1e-5);
+    // The regime angles are rows of the derived table.
+    assert!(lee.iter().any(|r| r[0] == 35.0) && lee.iter().any(|r| r[0] == 65.0));
+    let o = run(&["aero", "examples/paper.toml", "--lane", "9"]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains('9') && e.contains("lane"), "{e}");
+}

@@ -66,6 +66,18 @@ enum Command {
         #[command(subcommand)]
         which: BridgeCommand,
     },
+    /// The vehicle coefficient table a campaign uses on a lane (off-bridge, a lane CSV, or derived by a
+    /// lane derivation file), as CSV on stdout with where it came from.
+    Aero {
+        /// The campaign file.
+        file: PathBuf,
+        /// A vehicle of the campaign by name (default: its first).
+        #[arg(long)]
+        vehicle: Option<String>,
+        /// The lane (its table; without it, the off-bridge table).
+        #[arg(long)]
+        lane: Option<u32>,
+    },
     /// One crossing with its time histories. Validation form (no wind): --bridge, --vehicle FILE.
     Simulate(SimulateArgs),
     /// Benchmarks that print figures.
@@ -395,6 +407,11 @@ fn run(cli: Cli) -> Result<()> {
             stats,
         }),
         Command::Plan { file, cores, json } => plan::plan(&file, cores, json),
+        Command::Aero {
+            file,
+            vehicle,
+            lane,
+        } => aero(&file, vehicle.as_deref(), lane),
         Command::Bridge {
             which: BridgeCommand::Build { file, out },
         } => bridge::build(&file, &out),
@@ -539,4 +556,47 @@ fn bench_campaign(path: Option<PathBuf>) -> Result<wvbi_core::Campaign> {
         Some(p) => inputs::load_campaign(&p)?,
         None => wvbi_core::CampaignSources::embedded_paper().build()?,
     })
+}
+
+/// `wvbi aero FILE [--vehicle V] [--lane N]`.
+fn aero(file: &std::path::Path, vehicle: Option<&str>, lane: Option<u32>) -> Result<()> {
+    let c = inputs::load_campaign(file)?;
+    let v = match vehicle {
+        Some(name) => c.vehicle(name)?,
+        None => c
+            .vehicles
+            .first()
+            .ok_or_else(|| anyhow::anyhow!("{}: no vehicles", file.display()))?,
+    };
+    let entry = c
+        .spec
+        .vehicles
+        .iter()
+        .find(|e| e.name == v.name)
+        .ok_or_else(|| anyhow::anyhow!("vehicle {} has no entry", v.name))?;
+    let off_bridge = entry
+        .aero_table
+        .clone()
+        .unwrap_or_else(|| "the shipped generic high-sided table (a substitute)".into());
+    let (table, source) = match lane {
+        None => (&v.aero, format!("off-bridge table: {off_bridge}")),
+        Some(l) => {
+            c.bridge.lane(l)?;
+            let lt = entry.lane_aero_tables.iter().find(|t| t.lane == l);
+            let source = match lt {
+                Some(t) if t.file.is_some() => {
+                    format!("lane {l}: {}", t.file.clone().unwrap_or_default())
+                }
+                Some(t) => format!(
+                    "lane {l}: derived from the off-bridge table ({off_bridge}) by {}",
+                    t.derive.clone().unwrap_or_default()
+                ),
+                None => format!("lane {l}: no lane table, the off-bridge table ({off_bridge})"),
+            };
+            (v.aero_for(l), source)
+        }
+    };
+    let text = table.to_csv(&format!("{}, vehicle {}: {source}", file.display(), v.name));
+    output::bytes(text.as_bytes());
+    Ok(())
 }

@@ -376,7 +376,19 @@ impl Campaign {
                         format!("lane {} is not a lane of the bridge", lt.lane),
                     ));
                 }
-                lane_aero.push((lt.lane, coeffs(&lt.file)?));
+                let key = format!("vehicles[{i}].lane_aero_tables[{k}]");
+                let t = match (&lt.file, &lt.derive) {
+                    (Some(f), None) => coeffs(f)?,
+                    (None, Some(d)) => crate::loads::LaneDerivation::parse(d, table(d)?)?
+                        .derive(d, &aero, lt.lane)?,
+                    _ => return Err(ConfigError::invalid(
+                        file,
+                        key,
+                        "give either `file` (a lane CSV) or `derive` (a lane derivation TOML), \
+                             one of them",
+                    )),
+                };
+                lane_aero.push((lt.lane, t));
             }
             let model = vf.model();
             vehicles.push(CampaignVehicle {

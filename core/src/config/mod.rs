@@ -62,7 +62,9 @@ impl CampaignSources {
         for v in &spec.vehicles {
             files.push(&v.file);
             files.extend(v.aero_table.iter());
-            files.extend(v.lane_aero_tables.iter().map(|t| &t.file));
+            for t in &v.lane_aero_tables {
+                files.extend(t.file.iter().chain(t.derive.iter()));
+            }
         }
         for t in files {
             if !tables.iter().any(|(n, _): &(String, String)| n == t) {
@@ -130,6 +132,10 @@ impl CampaignSources {
                 (
                     "vehicles/vehicle2.toml".into(),
                     include_str!("../../../examples/vehicles/vehicle2.toml").into(),
+                ),
+                (
+                    "aero/orwell-lanes.toml".into(),
+                    include_str!("../../../examples/aero/orwell-lanes.toml").into(),
                 ),
             ],
         }

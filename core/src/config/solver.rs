@@ -97,14 +97,19 @@ pub struct VehicleEntry {
     #[serde(default)]
     pub aero_table: Option<String>,
     /// Per-lane tables, which override `aero_table` on their lane (coefficients depend on the lane on a
-    /// bridge, paper Fig. 2).
+    /// bridge, paper Fig. 2): `{ lane, file = "lane.csv" }` or `{ lane, derive = "lanes.toml" }`.
     #[serde(default)]
     pub lane_aero_tables: Vec<LaneTable>,
 }
 
+/// A lane's table: a measured CSV (`file`), or derived from the vehicle's off-bridge `aero_table` by
+/// the named assumptions of a lane derivation file (`derive`, [`crate::loads::lanes`]). Exactly one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LaneTable {
     pub lane: u32,
-    pub file: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub derive: Option<String>,
 }

@@ -174,6 +174,45 @@ impl VehicleCoefficients {
             .unwrap_or(VehicleCoefficients { rows: Vec::new() })
     }
 
+    /// The table's angles ψ (degrees), increasing.
+    pub fn angles(&self) -> Vec<f64> {
+        self.rows.iter().map(|r| r[0]).collect()
+    }
+
+    /// A table from (ψ, coefficients) points with increasing ψ covering 0–180° (a derived table, see
+    /// [`super::lanes`]).
+    pub(crate) fn from_points(points: Vec<(f64, VehicleCoefficientsAt)>) -> Self {
+        VehicleCoefficients {
+            rows: points
+                .into_iter()
+                .map(|(p, c)| vec![p, c.cd, c.cs, c.cl, c.cy, c.cp, c.cr])
+                .collect(),
+        }
+    }
+
+    /// The table as CSV in the format [`VehicleCoefficients::parse`] reads, after `comment` (each of its
+    /// lines written as a `#` line), for reading: ψ with up to 4 decimals, coefficients with 5 (a campaign
+    /// uses its tables unrounded).
+    pub fn to_csv(&self, comment: &str) -> String {
+        let mut s = String::new();
+        for l in comment.lines() {
+            s.push_str("# ");
+            s.push_str(l);
+            s.push('\n');
+        }
+        s.push_str("psi_deg,C_D,C_S,C_L,C_Y,C_P,C_R\n");
+        for r in &self.rows {
+            let psi = format!("{:.4}", r[0]);
+            let psi = psi.trim_end_matches('0').trim_end_matches('.');
+            let cells: Vec<String> = std::iter::once(psi.to_string())
+                .chain(r[1..].iter().map(|v| format!("{v:.5}")))
+                .collect();
+            s.push_str(&cells.join(","));
+            s.push('\n');
+        }
+        s
+    }
+
     #[inline]
     pub fn at(&self, psi_deg: f64) -> VehicleCoefficientsAt {
         let r = &self.rows;

@@ -3,6 +3,8 @@
 
 pub mod coefficients;
 pub mod deck;
+pub mod lanes;
 pub mod vehicle;
 
 pub use coefficients::{DeckCoefficients, VehicleCoefficients};
+pub use lanes::LaneDerivation;
