@@ -235,6 +235,67 @@ fn report_of_a_finished_and_an_unfinished_campaign() {
         let got = std::fs::read_to_string(dir.join(format!("rep/tables/{table}.csv"))).unwrap();
         assert_eq!(got, want, "{table}.csv is not `wvbi {}`", args.join(" "));
     }
+    // The paper comparison reads the same tables: the mean V_c of β = 110°, Lane 4, U_3s = 28.16 m/s and
+    // its band at N_r = 1 are the report's numbers.
+    ok(&run_in(
+        dir,
+        &[
+            "report",
+            "--compare-paper",
+            "cmp.md",
+            "--db",
+            "r.wvbi.sqlite",
+            "--wall-s",
+            "12",
+        ],
+    ));
+    let md = std::fs::read_to_string(dir.join("cmp.md")).unwrap();
+    let table = |name: &str| -> Vec<serde_json::Value> {
+        let p = dir.join(format!("rep/tables/{name}.json"));
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let is_case =
+        |r: &serde_json::Value| r["beta_deg"] == 110.0 && r["lane"] == 4 && r["u3s_m_s"] == 28.16;
+    let t2 = table("table2");
+    let row = t2.iter().find(|r| is_case(r)).expect("the scenario");
+    let mean = row["mean_vc_kmh"].as_f64().unwrap();
+    let line = md
+        .lines()
+        .find(|l| l.starts_with("| Mean V_c of all records, β = 110°"))
+        .expect("the mean row");
+    assert!(
+        line.contains(&format!(
+            "| ≈ 86 (inside 78–95 at 20 records) | {mean:.1} |"
+        )),
+        "{line}"
+    );
+    let boot = table("bootstrap");
+    let b1 = boot
+        .iter()
+        .find(|r| is_case(r) && r["n_r"] == 1)
+        .expect("N_r = 1");
+    let band = format!(
+        "{:.0}–{:.0} (W95 = {:.0})",
+        b1["p2_5_kmh"].as_f64().unwrap(),
+        b1["p97_5_kmh"].as_f64().unwrap(),
+        b1["w95_kmh"].as_f64().unwrap()
+    );
+    let line = md
+        .lines()
+        .find(|l| l.starts_with("| 95 % band of the mean V_c at N_r = 1"))
+        .unwrap();
+    assert!(
+        line.contains(&format!("| 64–111 (W95 = 47) | {band} |")),
+        "{line}"
+    );
+    // The Figs 5–6 crossing ran: three ratios and a governing mode; the run's wall time is quoted.
+    let line = md.lines().find(|l| l.starts_with("| Figs 5–6")).unwrap();
+    let cell = line.split(" | ").nth(2).unwrap();
+    assert!(cell.ends_with("governs"), "{line}");
+    assert_eq!(cell.split(", ").count(), 3, "{cell}");
+    assert!(md.contains("12 s wall time"), "{md}");
+    assert!(md.contains("| 110 | 4 | 28.16 | 0.89 |"), "{md}");
+
     // The same database twice: the same bytes, figures included.
     report(dir, "r.wvbi.sqlite", "rep2");
     for f in m["files"].as_array().unwrap() {

@@ -84,7 +84,7 @@ fn write_info(path: &Path) -> Result<()> {
 }
 
 /// The girder and x where mode n's dominant component peaks.
-fn peak(m: &ModalModel, n: usize) -> (usize, f64) {
+pub(crate) fn peak(m: &ModalModel, n: usize) -> (usize, f64) {
     let comp = match m.kind(n) {
         wvbi_core::modal::ModeKind::Lateral => 0,
         wvbi_core::modal::ModeKind::Vertical => 1,

@@ -225,6 +225,49 @@ pub struct CampaignArgs {
     pub plot: Option<PlotTarget>,
 }
 
+/// One crossing of a campaign job with the inputs it was built from.
+pub struct OneCrossing {
+    pub inputs: wvbi_core::job::RecordInputs,
+    pub road: wvbi_core::road::RoadProfile,
+    pub result: wvbi_core::solver::JobResult,
+    /// Seconds spent building the wind and road records, and in the simulation.
+    pub inputs_s: f64,
+    pub simulation_s: f64,
+}
+
+/// Builds the wind and road records of job `j` of campaign `c` and simulates it.
+pub fn crossing(
+    c: &wvbi_core::Campaign,
+    modal: &wvbi_core::modal::ModalModel,
+    j: &wvbi_core::job::Job,
+    probes: &[f64],
+    history: Option<&mut History>,
+) -> Result<OneCrossing> {
+    use wvbi_core::job;
+    let sc = &j.scenario;
+    let veh = c.vehicle(&sc.vehicle)?;
+    let t0 = std::time::Instant::now();
+    let model = job::wind_model(c, sc.beta_deg, sc.u3s)?;
+    let samples = job::samples_for(c, j.speed);
+    let inputs = job::record_inputs(c, &model, modal, sc.beta_deg, sc.u3s, j.record, samples);
+    let road = job::road_record(
+        c,
+        c.spec.numerics.kernels,
+        veh.model.track_distance,
+        j.record,
+    );
+    let inputs_s = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let result = job::simulate(c, modal, j, &inputs, &road, probes, history)?;
+    Ok(OneCrossing {
+        inputs,
+        road,
+        result,
+        inputs_s,
+        simulation_s: t1.elapsed().as_secs_f64(),
+    })
+}
+
 /// One paper simulation: the campaign's wind, road and vehicle for (β, lane, gust, record, speed).
 pub fn campaign(a: &CampaignArgs) -> Result<()> {
     use wvbi_core::job;
@@ -239,16 +282,6 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let modal = job::campaign_modal_model(&c).map_err(anyhow::Error::msg)?;
     let t_modal = t0.elapsed().as_secs_f64();
-    let model = job::wind_model(&c, a.beta, a.gust)?;
-    let samples = job::samples_for(&c, a.speed_mps);
-    let inputs = job::record_inputs(&c, &model, &modal, a.beta, a.gust, a.record, samples);
-    let road = job::road_record(
-        &c,
-        c.spec.numerics.kernels,
-        veh.model.track_distance,
-        a.record,
-    );
-    let t_inputs = t0.elapsed().as_secs_f64() - t_modal;
     let j = job::Job {
         scenario: job::Scenario {
             beta_deg: a.beta,
@@ -260,9 +293,9 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
         speed: a.speed_mps,
     };
     let mut h = History::default();
-    let t1 = std::time::Instant::now();
-    let r = job::simulate(&c, &modal, &j, &inputs, &road, &a.probes, Some(&mut h))?;
-    let wall = t1.elapsed().as_secs_f64();
+    let one = crossing(&c, &modal, &j, &a.probes, Some(&mut h))?;
+    let (inputs, road, r) = (one.inputs, one.road, one.result);
+    let (t_inputs, wall) = (one.inputs_s, one.simulation_s);
     rename_probes(&mut h, &a.probe_names);
     if let Some(out) = &a.out {
         write_history(out, &h)?;

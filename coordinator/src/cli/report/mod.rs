@@ -12,6 +12,7 @@
 mod build;
 pub(super) mod figures;
 mod html;
+mod paper;
 mod tables;
 
 use std::path::{Path, PathBuf};
@@ -28,8 +29,23 @@ pub struct ReportArgs {
     #[arg(long)]
     pub db: Option<PathBuf>,
     /// The folder written (created if missing; files of the report in it are replaced).
-    #[arg(long)]
-    pub out: PathBuf,
+    #[arg(long, required_unless_present = "compare_paper")]
+    pub out: Option<PathBuf>,
+    /// Instead of the report folder, write the paper comparison (Markdown) of a run of
+    /// examples/paper-subset.toml to this file: the paper's stated figures beside the run's.
+    #[arg(long, value_name = "FILE.md")]
+    pub compare_paper: Option<PathBuf>,
+    /// With --compare-paper: a second campaign database of the same matrix with other inputs, shown in
+    /// its own column.
+    #[arg(long, value_name = "DB", requires = "compare_paper")]
+    pub baseline: Option<PathBuf>,
+    /// With --compare-paper: the run's wall time in seconds (as `wvbi run` printed it), quoted in the
+    /// file.
+    #[arg(long, requires = "compare_paper")]
+    pub wall_s: Option<f64>,
+    /// With --baseline: the baseline run's wall time in seconds.
+    #[arg(long, requires = "baseline")]
+    pub baseline_wall_s: Option<f64>,
     /// Figure formats, comma-separated: svg, png.
     #[arg(long, value_delimiter = ',', default_values_t = [String::from("svg"), String::from("png")],
           value_parser = ["svg", "png"])]
@@ -134,12 +150,28 @@ pub fn report(a: ReportArgs) -> Result<()> {
         target_w95: a.target_w95,
         scatter_replicates: a.scatter_replicates,
     };
-    let (info, tables, files) = build_report(&db, &a.out, &options, protocol.as_deref())?;
+    if let Some(md) = &a.compare_paper {
+        return paper::compare(
+            &paper::PaperArgs {
+                db,
+                baseline: a.baseline.clone(),
+                out: md.clone(),
+                wall_s: a.wall_s,
+                baseline_wall_s: a.baseline_wall_s,
+                options,
+            },
+            &paper::today(),
+        );
+    }
+    let Some(out) = a.out.as_deref() else {
+        bail!("--out FOLDER is needed (or --compare-paper FILE.md)")
+    };
+    let (info, tables, files) = build_report(&db, out, &options, protocol.as_deref())?;
     let figures = files.iter().filter(|f| f.kind == "figure").count();
     let table_files = files.iter().filter(|f| f.kind == "table").count();
     outln!(
         "{}: {} tables ({} files), {} figure files, index.html, report.json{}",
-        a.out.display(),
+        out.display(),
         tables.len(),
         table_files,
         figures,
