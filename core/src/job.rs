@@ -122,12 +122,27 @@ pub fn record_inputs(
     let g = WindGroup::of(beta_deg, &c.spec.wind);
     let seed = wind_record_seed(c.spec.seed, g.angle_deg, u3s, record);
     let wind: WindField<f32> = model.synthesize(seed, Frame::Deck, g.mirrored, Some(samples));
+    inputs_from_wind(c, model, modal, wind, beta_deg, samples, seed)
+}
+
+/// A case's record inputs from its wind record (in deck axes, presented for β): the modal deck loads
+/// projected for β. [`record_inputs`] is `synthesize` then this; a worker that holds the other case of
+/// the wind group passes that record presented for β ([`WindModel::reorient`]) instead of synthesising.
+pub fn inputs_from_wind(
+    c: &Campaign,
+    model: &WindModel,
+    modal: &ModalModel,
+    wind: WindField<f32>,
+    beta_deg: f64,
+    samples: usize,
+    record_seed: u64,
+) -> RecordInputs {
     let deck = deck_wind_loads(modal, &wind, beta_deg, &deck_aero(c, modal), samples);
     RecordInputs {
         wind,
         deck,
         u_b: model.u_b,
-        record_seed: seed,
+        record_seed,
     }
 }
 

@@ -234,6 +234,49 @@ fn mirrored_record_is_the_supplementary_record_reflected() {
     assert!(mirror.points.windows(2).all(|w| w[0].x_deck < w[1].x_deck));
 }
 
+/// A record presented the other way by `reorient` is the one `synthesize` gives, bit for bit: the
+/// worker builds a wind group's record once and serves both of its cases from it.
+#[test]
+fn reoriented_record_is_the_synthesised_one_bit_for_bit() {
+    let (c, m) = model(110.0, "");
+    let seed = wind_record_seed(c.spec.seed, 110.0, 28.16, 3);
+    fn same<T: wvbi_core::wind::Sample + PartialEq + std::fmt::Debug>(
+        a: &WindField<T>,
+        b: &WindField<T>,
+    ) {
+        assert_eq!(a.data.len(), b.data.len());
+        assert!(
+            a.data
+                .iter()
+                .zip(&b.data)
+                .all(|(x, y)| x.to_f64().to_bits() == y.to_f64().to_bits()),
+            "data differ"
+        );
+        assert_eq!(a.u3s_measured.to_bits(), b.u3s_measured.to_bits());
+        assert_eq!(
+            (a.beta_deg, a.generated_beta_deg, a.mirrored, a.n_steps),
+            (b.beta_deg, b.generated_beta_deg, b.mirrored, b.n_steps)
+        );
+        for (p, q) in a.points.iter().zip(&b.points) {
+            assert_eq!(
+                (p.x_gp.to_bits(), p.x_deck.to_bits(), p.model_index),
+                (q.x_gp.to_bits(), q.x_deck.to_bits(), q.model_index)
+            );
+        }
+    }
+    for frame in [Frame::Deck, Frame::Gp] {
+        let plain: WindField<f32> = m.synthesize(seed, frame, false, Some(2500));
+        let mirrored: WindField<f32> = m.synthesize(seed, frame, true, Some(2500));
+        same(&m.reorient(&plain, true), &mirrored);
+        same(&m.reorient(&mirrored, false), &plain);
+        same(&m.reorient(&plain, false), &plain);
+        let plain: WindField<f64> = m.synthesize(seed, frame, false, Some(2500));
+        let mirrored: WindField<f64> = m.synthesize(seed, frame, true, Some(2500));
+        same(&m.reorient(&plain, true), &mirrored);
+        same(&m.reorient(&mirrored, false), &plain);
+    }
+}
+
 #[test]
 fn records_are_bit_identical_across_runs_and_thread_counts() {
     for kernels in ["native", "portable"] {

@@ -83,3 +83,48 @@ fn benchmarks_report_their_figures() {
     assert_eq!(t["results_stats_stored_curves"], 120);
     assert_eq!(t["store_jobs"], 156_000);
 }
+
+#[test]
+fn bench_campaign_reports_its_split_and_builds_each_wind_record_once() {
+    let b = json(&[
+        "bench",
+        "campaign",
+        "examples/quick.toml",
+        "--records",
+        "1",
+        "--workers",
+        "1",
+        "--json",
+    ]);
+    for k in [
+        "wall_s",
+        "simulations",
+        "cpu_ms_per_simulation",
+        "split",
+        "record_builds",
+        "records_distinct",
+        "worker_peak_rss_mb",
+        "extrapolated_full_wall_s",
+    ] {
+        assert!(b.get(k).is_some(), "{k} missing from {b}");
+    }
+    for k in [
+        "wind_model_build",
+        "record_generation",
+        "deck_loads",
+        "road",
+        "time_stepping",
+        "coordinator_store_and_other",
+    ] {
+        assert!(b["split"][k].is_number(), "split.{k} missing from {b}");
+    }
+    // Quick: Lane 1 at 70° and Lane 4 at 110° share one wind group; 3 gusts, 1 record: 3 distinct
+    // records, each synthesised once and presented once the other way; deck loads per case angle.
+    assert_eq!(b["records_distinct"], 3);
+    assert_eq!(b["record_builds"], 3);
+    assert_eq!(b["records_reoriented"], 3);
+    assert_eq!(b["deck_load_builds"], 6);
+    assert_eq!(b["records"], 1);
+    assert_eq!(b["full_records"], 12);
+    assert!(b["simulations"].as_u64().unwrap() > 12);
+}

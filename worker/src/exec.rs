@@ -3,7 +3,9 @@
 //!
 //! - wind models (coherence factors) per (wind group angle, gust): shared by every record;
 //! - record inputs (the wind record in deck axes and its modal deck loads) per (case angle β, gust,
-//!   record): shared by every speed and vehicle of the case;
+//!   record): shared by every speed and vehicle of the case; the wind record is synthesised once per
+//!   wind group: a case whose twin (180° − β, the same record) is held takes the twin's record
+//!   presented the other way, bit for bit the same as synthesising it;
 //! - road records per (track separation, record): shared by every scenario.
 //!
 //! Concurrent jobs that need the same missing entry build it once: the others wait for it. Every input
@@ -15,6 +17,7 @@
 use std::collections::HashMap;
 use std::convert::Infallible;
 use std::hash::Hash;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use wvbi_core::config::{Campaign, CampaignSources};
@@ -116,6 +119,61 @@ pub fn record_samples(c: &Campaign) -> usize {
 /// A key of the record-input cache: (β millidegrees, U_3s mm/s, record).
 pub type InputKey = (i64, i64, u64);
 
+/// What the executors of this process built and ran, and the CPU time of the threads that ran each
+/// part (a part that runs in parallel inside, like a record's synthesis, counts only the CPU of the
+/// thread that asked for it; its helpers' CPU is not in any part). Read by `wvbi bench campaign`.
+pub struct ExecStats {
+    pub wind_models: AtomicU64,
+    pub wind_model_ns: AtomicU64,
+    /// Wind records synthesised (one per wind group, gust and record when the cache holds them).
+    pub records_synthesized: AtomicU64,
+    pub synthesis_ns: AtomicU64,
+    /// Wind records taken from the other case of their wind group, presented the other way.
+    pub records_reoriented: AtomicU64,
+    pub reorient_ns: AtomicU64,
+    /// Modal deck loads projected (one per case angle, gust and record).
+    pub deck_loads: AtomicU64,
+    pub deck_loads_ns: AtomicU64,
+    pub roads: AtomicU64,
+    pub road_ns: AtomicU64,
+    pub jobs: AtomicU64,
+    pub solve_ns: AtomicU64,
+}
+
+/// The counters of this process.
+pub static STATS: ExecStats = ExecStats {
+    wind_models: AtomicU64::new(0),
+    wind_model_ns: AtomicU64::new(0),
+    records_synthesized: AtomicU64::new(0),
+    synthesis_ns: AtomicU64::new(0),
+    records_reoriented: AtomicU64::new(0),
+    reorient_ns: AtomicU64::new(0),
+    deck_loads: AtomicU64::new(0),
+    deck_loads_ns: AtomicU64::new(0),
+    roads: AtomicU64::new(0),
+    road_ns: AtomicU64::new(0),
+    jobs: AtomicU64::new(0),
+    solve_ns: AtomicU64::new(0),
+};
+
+/// The CPU time this thread has run, ns (Linux: the first field of /proc/thread-self/schedstat; 0
+/// where it cannot be read).
+pub fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
+
+/// Runs `f`, adding one to `count` and the CPU time of this thread inside it to `ns`.
+fn timed<R>(count: &AtomicU64, ns: &AtomicU64, f: impl FnOnce() -> R) -> R {
+    let t = thread_cpu_ns();
+    let r = f();
+    ns.fetch_add(thread_cpu_ns().saturating_sub(t), Ordering::Relaxed);
+    count.fetch_add(1, Ordering::Relaxed);
+    r
+}
+
 /// A value being built (or its build error), shared by every thread waiting for it.
 type Building<V, E> = Arc<OnceLock<Result<Arc<V>, E>>>;
 
@@ -156,6 +214,11 @@ impl<K: Hash + Eq + Clone, V: ByteSize, E: Clone> OnceCache<K, V, E> {
 
     fn keys(&self) -> Vec<K> {
         lock(&self.lru).keys().cloned().collect()
+    }
+
+    /// The value for `key` if the cache holds it (never builds).
+    fn peek(&self, key: &K) -> Option<Arc<V>> {
+        lock(&self.lru).get(key)
     }
 }
 
@@ -219,24 +282,52 @@ impl Executor {
         let key = (milli(sc.beta_deg), milli(sc.u3s), record);
         self.inputs.get(&key, || {
             let model = self.models.get(&(milli(g.angle_deg), milli(sc.u3s)), || {
-                job::wind_model(c, sc.beta_deg, sc.u3s)
+                timed(&STATS.wind_models, &STATS.wind_model_ns, || {
+                    job::wind_model(c, sc.beta_deg, sc.u3s)
+                })
             })?;
-            Ok(job::record_inputs(
-                c,
-                &model,
-                &self.modal,
-                sc.beta_deg,
-                sc.u3s,
-                record,
-                self.samples,
-            ))
+            let seed = wind_record_seed(c.spec.seed, g.angle_deg, sc.u3s, record);
+            // The other case of the wind group (180° − β) shares this record: when the cache holds
+            // its inputs, present its record for β (bit for bit the synthesised one) instead of
+            // synthesising it again.
+            let twin_beta = 180.0 - sc.beta_deg;
+            let twin = (milli(twin_beta), key.1, record);
+            let shared =
+                twin.0 != key.0 && WindGroup::of(twin_beta, &c.spec.wind).angle_deg == g.angle_deg;
+            let held = shared.then(|| self.inputs.peek(&twin)).flatten();
+            let wind = match held {
+                Some(t) => timed(&STATS.records_reoriented, &STATS.reorient_ns, || {
+                    model.reorient(&t.wind, g.mirrored)
+                }),
+                None => timed(&STATS.records_synthesized, &STATS.synthesis_ns, || {
+                    model.synthesize(
+                        seed,
+                        wvbi_core::wind::Frame::Deck,
+                        g.mirrored,
+                        Some(self.samples),
+                    )
+                }),
+            };
+            Ok(timed(&STATS.deck_loads, &STATS.deck_loads_ns, || {
+                job::inputs_from_wind(
+                    c,
+                    &model,
+                    &self.modal,
+                    wind,
+                    sc.beta_deg,
+                    self.samples,
+                    seed,
+                )
+            }))
         })
     }
 
     fn road(&self, track: f64, record: u64) -> Arc<RoadProfile> {
         let c = &self.campaign;
         let Ok(road) = self.roads.get(&(milli(track), record), || {
-            Ok(job::road_record(c, c.spec.numerics.kernels, track, record))
+            Ok(timed(&STATS.roads, &STATS.road_ns, || {
+                job::road_record(c, c.spec.numerics.kernels, track, record)
+            }))
         });
         road
     }
@@ -281,15 +372,9 @@ impl Executor {
             record: j.record,
             speed: j.speed_m_s,
         };
-        Ok(job::simulate(
-            c,
-            &self.modal,
-            &job,
-            &inputs,
-            &road,
-            probes,
-            history,
-        )?)
+        Ok(timed(&STATS.jobs, &STATS.solve_ns, || {
+            job::simulate(c, &self.modal, &job, &inputs, &road, probes, history)
+        })?)
     }
 }
 

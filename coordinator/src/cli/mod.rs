@@ -9,6 +9,7 @@ mod bench_farm;
 mod bench_report;
 mod bench_stats;
 mod bridge;
+mod campaign_bench;
 mod db;
 mod inputs;
 mod npy;
@@ -270,6 +271,21 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// A real campaign (solver, inputs, coordinator, store and a local worker, as `wvbi run`) on the
+    /// first K records of every scenario: wall time, simulations/s, CPU per simulation and its split,
+    /// record builds, peak memory, and the extrapolation to the full record count.
+    Campaign {
+        /// The campaign file.
+        file: PathBuf,
+        /// Records per scenario run (the first ones).
+        #[arg(long, default_value_t = 5)]
+        records: u64,
+        /// Solver threads of the local worker (default: all cores).
+        #[arg(long)]
+        workers: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
     /// One simulation of the paper case at 50 and 20 mph on one thread.
     Simulate {
         /// Campaign file (default: the embedded examples/paper.toml).
@@ -503,6 +519,22 @@ fn run(cli: Cli) -> Result<()> {
                 plot,
             })
         }
+        Command::Bench {
+            which:
+                BenchCommand::Campaign {
+                    file,
+                    records,
+                    workers,
+                    json,
+                },
+        } => campaign_bench::bench_campaign(
+            &file,
+            records,
+            workers
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                .max(1),
+            json,
+        ),
         Command::Bench {
             which:
                 BenchCommand::Simulate {

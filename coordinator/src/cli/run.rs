@@ -112,20 +112,40 @@ pub fn run(a: RunArgs) -> Result<()> {
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    run_sources(
+        &src,
+        &campaign,
+        &db,
+        threads,
+        a.quiet,
+        a.accept_solver_change,
+    )
+}
+
+/// Runs a validated campaign into `db` with a local worker of `threads` solver threads (what `wvbi
+/// run` does after reading its file; `wvbi bench campaign` runs it too).
+pub fn run_sources(
+    src: &CampaignSources,
+    campaign: &wvbi_core::Campaign,
+    db: &Path,
+    threads: usize,
+    quiet: bool,
+    accept_solver_change: bool,
+) -> Result<()> {
+    let a = (quiet, accept_solver_change);
+    let db = db.to_path_buf();
     runtime()?.block_on(async move {
+        let (quiet, accept_solver_change) = a;
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
-        let prepared = service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
+        let prepared = service::prepare(&*store, src, campaign, accept_solver_change).await?;
         describe(&prepared, &db);
         let token = random_token();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-        let running = CoordinatorBuilder::new(
-            store.clone(),
-            prepared.loaded,
-            service::policy_of(&campaign),
-        )
-        .token(token.clone())
-        .start(listener)
-        .await?;
+        let running =
+            CoordinatorBuilder::new(store.clone(), prepared.loaded, service::policy_of(campaign))
+                .token(token.clone())
+                .start(listener)
+                .await?;
         let c0 = running.shared.counts();
         if c0.open() == 0 {
             running.stop().await?;
@@ -137,7 +157,7 @@ pub fn run(a: RunArgs) -> Result<()> {
             store.close().await;
             return Ok(());
         }
-        let outcome = drive(&running, token, threads, a.quiet).await;
+        let outcome = drive(&running, token, threads, quiet).await;
         running.stop().await?;
         let (interrupted, elapsed) = outcome?;
         let c = store.state_counts().await?;

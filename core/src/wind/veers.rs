@@ -510,14 +510,32 @@ impl WindModel {
             .collect();
         let u3s_measured = gusts.into_iter().fold(f64::INFINITY, f64::min);
 
-        let order: Vec<usize> = if mirrored {
-            (0..n).rev().collect()
-        } else {
-            (0..n).collect()
-        };
-        let points = order
-            .iter()
-            .map(|&j| {
+        let points = self.presented_points(mirrored);
+        WindField {
+            frame,
+            beta_deg: if mirrored {
+                180.0 - self.beta_deg
+            } else {
+                self.beta_deg
+            },
+            generated_beta_deg: self.beta_deg,
+            mirrored,
+            dt: s.dt_s,
+            n_points: n,
+            n_steps: n_keep,
+            points,
+            u3s_measured,
+            data,
+        }
+    }
+
+    /// The model's points as a record presents them: in model order, or x-mirrored (order reversed,
+    /// x → L − x on the deck, x_gp negated).
+    fn presented_points(&self, mirrored: bool) -> Vec<WindFieldPoint> {
+        let n = self.points.len();
+        (0..n)
+            .map(|k| {
+                let j = if mirrored { n - 1 - k } else { k };
                 let p = &self.points[j];
                 WindFieldPoint {
                     kind: p.kind,
@@ -533,9 +551,37 @@ impl WindModel {
                     model_index: j,
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    /// A record of this model presented the other way: `field` (synthesised by this model, mirrored or
+    /// not) as [`WindModel::synthesize`] would have returned it with `mirrored`, bit for bit, without
+    /// synthesising it again. The presentation is an involution of the data (point order reversed, one
+    /// component negated: v̂ in the GP frame, u^x in the deck frame; both exact in any sample type); the
+    /// point descriptions are rebuilt from the model, as `synthesize` builds them.
+    pub fn reorient<T: Sample>(&self, field: &WindField<T>, mirrored: bool) -> WindField<T> {
+        if field.mirrored == mirrored {
+            return field.clone();
+        }
+        let (n, n_t) = (field.n_points, field.n_steps);
+        let negated = match field.frame {
+            Frame::Gp => 1,
+            Frame::Deck => 0,
+        };
+        let mut data = Vec::with_capacity(field.data.len());
+        for c in 0..3 {
+            for j in (0..n).rev() {
+                let row = &field.data[(c * n + j) * n_t..(c * n + j + 1) * n_t];
+                if c == negated {
+                    data.extend(row.iter().map(|v| T::from_f64(-v.to_f64())));
+                } else {
+                    data.extend_from_slice(row);
+                }
+            }
+        }
+        let points = self.presented_points(mirrored);
         WindField {
-            frame,
+            frame: field.frame,
             beta_deg: if mirrored {
                 180.0 - self.beta_deg
             } else {
@@ -543,11 +589,11 @@ impl WindModel {
             },
             generated_beta_deg: self.beta_deg,
             mirrored,
-            dt: s.dt_s,
+            dt: field.dt,
             n_points: n,
-            n_steps: n_keep,
+            n_steps: n_t,
             points,
-            u3s_measured,
+            u3s_measured: field.u3s_measured,
             data,
         }
     }
