@@ -241,13 +241,14 @@ fn bad_campaign_is_refused_and_writes_nothing() {
         dir.path().join("orwell.toml"),
     )
     .unwrap();
-    std::fs::create_dir(dir.path().join("vehicles")).unwrap();
-    for v in ["vehicle1.toml", "vehicle2.toml"] {
-        std::fs::copy(
-            root().join("examples/vehicles").join(v),
-            dir.path().join("vehicles").join(v),
-        )
-        .unwrap();
+    for f in [
+        "vehicles/vehicle1.toml",
+        "vehicles/vehicle2.toml",
+        "aero/orwell-lanes.toml",
+    ] {
+        let to = dir.path().join(f);
+        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+        std::fs::copy(root().join("examples").join(f), to).unwrap();
     }
     let out = dir.path().join("x.npy");
     let o = run(&[
@@ -290,8 +291,8 @@ fn bad_campaign_is_refused_and_writes_nothing() {
         .collect();
     assert_eq!(
         names.len(),
-        3,
-        "only the input files (campaign, bridge, vehicles folder) remain: {names:?}"
+        4,
+        "only the input files (campaign, bridge, vehicles and aero folders) remain: {names:?}"
     );
 }
 
