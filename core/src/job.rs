@@ -8,7 +8,7 @@
 //! ones (travel coordinate s = L − x), which keeps y (north, leeward) and z.
 
 use crate::config::{Campaign, Direction, Kernels};
-use crate::loads::deck::{deck_wind_loads, DeckAero, DeckWindLoads};
+use crate::loads::deck::{deck_wind_loads_of, DeckAero, DeckWindLoads};
 use crate::loads::vehicle::VehicleWind;
 use crate::modal::{ModalError, ModalModel};
 use crate::road::{RoadGenerator, RoadProfile};
@@ -122,12 +122,67 @@ pub fn record_inputs(
     let g = WindGroup::of(beta_deg, &c.spec.wind);
     let seed = wind_record_seed(c.spec.seed, g.angle_deg, u3s, record);
     let wind: WindField<f32> = model.synthesize(seed, Frame::Deck, g.mirrored, Some(samples));
-    inputs_from_wind(c, model, modal, wind, beta_deg, samples, seed)
+    let all: Vec<usize> = (0..modal.n_modes()).collect();
+    inputs_from_wind(c, model, modal, wind, beta_deg, samples, seed, &all)
+}
+
+/// The modal model's girder a lane's crossings run on: the girder named as the bridge file's girder
+/// of the lane, else girder 0 (a modal model of one girder, e.g. a simply supported beam).
+pub fn lane_girder(
+    c: &Campaign,
+    modal: &ModalModel,
+    lane: u32,
+) -> Result<usize, crate::InputError> {
+    let lane = c.bridge.lane(lane)?;
+    let gname = &c.bridge.spec.girders[lane.girder].name;
+    Ok(modal
+        .girders
+        .iter()
+        .position(|g| &g.name == gname)
+        .unwrap_or(0))
+}
+
+/// The modes a crossing on girder g integrates: those with any shape component on it.
+pub fn girder_modes(modal: &ModalModel, girder: usize) -> Vec<usize> {
+    modal.active_modes(girder, &[0, 1, 2])
+}
+
+/// The modes whose deck loads the campaign's crossings at case angle β read: the union of
+/// [`girder_modes`] over the girders of the lanes the matrix runs at β (every mode when the matrix
+/// has no case at β).
+pub fn case_modes(c: &Campaign, modal: &ModalModel, beta_deg: f64) -> Vec<usize> {
+    let mut girders: Vec<usize> = c
+        .spec
+        .matrix
+        .iter()
+        .flat_map(|m| &m.cases)
+        .filter(|k| {
+            k.beta_deg
+                .iter()
+                .any(|&b| crate::seeds::milli(b) == crate::seeds::milli(beta_deg))
+        })
+        .filter_map(|k| lane_girder(c, modal, k.lane).ok())
+        .collect();
+    girders.sort_unstable();
+    girders.dedup();
+    if girders.is_empty() {
+        return (0..modal.n_modes()).collect();
+    }
+    let mut modes: Vec<usize> = girders
+        .iter()
+        .flat_map(|&g| girder_modes(modal, g))
+        .collect();
+    modes.sort_unstable();
+    modes.dedup();
+    modes
 }
 
 /// A case's record inputs from its wind record (in deck axes, presented for β): the modal deck loads
 /// projected for β. [`record_inputs`] is `synthesize` then this; a worker that holds the other case of
 /// the wind group passes that record presented for β ([`WindModel::reorient`]) instead of synthesising.
+/// Only the buffeting series of `modes` are projected ([`case_modes`] for a campaign's jobs); a job
+/// whose girder needs another mode is refused by [`simulate`].
+#[allow(clippy::too_many_arguments)]
 pub fn inputs_from_wind(
     c: &Campaign,
     model: &WindModel,
@@ -136,8 +191,9 @@ pub fn inputs_from_wind(
     beta_deg: f64,
     samples: usize,
     record_seed: u64,
+    modes: &[usize],
 ) -> RecordInputs {
-    let deck = deck_wind_loads(modal, &wind, beta_deg, &deck_aero(c, modal), samples);
+    let deck = deck_wind_loads_of(modal, &wind, beta_deg, &deck_aero(c, modal), samples, modes);
     RecordInputs {
         wind,
         deck,
@@ -185,12 +241,14 @@ pub fn simulate(
     let sc = &job.scenario;
     let lane = c.bridge.lane(sc.lane)?;
     let veh = c.vehicle(&sc.vehicle)?;
-    let gname = &c.bridge.spec.girders[lane.girder].name;
-    let girder = modal
-        .girders
-        .iter()
-        .position(|g| &g.name == gname)
-        .unwrap_or(0);
+    let girder = lane_girder(c, modal, sc.lane)?;
+    if !inputs.deck.projects(&girder_modes(modal, girder)) {
+        return Err(crate::InputError::OutOfRange {
+            what: "lane",
+            value: format!("{} at β = {}°", sc.lane, sc.beta_deg),
+            allowed: "the lanes whose modes the record's deck loads were projected on (the matrix's lanes at this angle)".into(),
+        });
+    }
     let westbound = lane.direction == Direction::Westbound;
     let gx = &modal.girders[girder].x;
     let deck_start_x = if westbound { gx[gx.len() - 1] } else { gx[0] };

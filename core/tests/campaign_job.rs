@@ -204,3 +204,79 @@ fn halving_dt_changes_eta_by_less_than_one_percent() {
         assert!((x / y - 1.0).abs() < 0.01, "{n}: {x} vs {y}");
     }
 }
+
+/// Deck loads projected only on the modes of the lanes a case angle runs (what a worker builds) are
+/// bit for bit the full projection's on those modes, give the same job result, and refuse a job on a
+/// girder whose modes were not projected.
+#[test]
+fn deck_loads_of_the_case_modes_match_the_full_projection() {
+    let c = campaign();
+    let modal = job::campaign_modal_model(&c).expect("modal");
+    let (beta, u3s, mph) = (110.0, 28.16, 60.0);
+    let speed = mph * 0.447_04;
+    let samples = job::samples_for(&c, speed);
+    let model = job::wind_model(&c, beta, u3s).expect("wind model");
+    let full = job::record_inputs(&c, &model, &modal, beta, u3s, 1, samples);
+    // The paper matrix runs β = 110° on Lane 4 only: the synthetic model's modes are split 18/18
+    // between its girders (those under the campaign's mode cap kept), so half of them are projected.
+    let modes = job::case_modes(&c, &modal, beta);
+    let g4 = job::lane_girder(&c, &modal, 4).unwrap();
+    assert_eq!(modes, job::girder_modes(&modal, g4));
+    assert_eq!(modes.len() * 2, modal.n_modes());
+    assert!(modes.len() >= 6, "{modes:?}");
+    let part = job::inputs_from_wind(
+        &c,
+        &model,
+        &modal,
+        full.wind.clone(),
+        beta,
+        samples,
+        full.record_seed,
+        &modes,
+    );
+    assert_eq!(part.deck.modes, modes);
+    assert_eq!(full.deck.samples(), part.deck.samples());
+    assert_eq!(
+        (
+            &full.deck.mean,
+            &full.deck.c_ae,
+            &full.deck.k_ae,
+            &full.deck.q_static
+        ),
+        (
+            &part.deck.mean,
+            &part.deck.c_ae,
+            &part.deck.k_ae,
+            &part.deck.q_static
+        )
+    );
+    let nm = modal.n_modes();
+    for t in [0, 1, 777, samples - 1] {
+        for (i, &n) in modes.iter().enumerate() {
+            assert_eq!(
+                full.deck.series[t * nm + n].to_bits(),
+                part.deck.series[t * modes.len() + i].to_bits(),
+                "sample {t}, mode {n}"
+            );
+        }
+    }
+    let veh = c.vehicle("vehicle1").unwrap();
+    let road = job::road_record(&c, c.spec.numerics.kernels, veh.model.track_distance, 1);
+    let mut j = Job {
+        scenario: Scenario {
+            beta_deg: beta,
+            lane: 4,
+            u3s,
+            vehicle: "vehicle1".into(),
+        },
+        record: 1,
+        speed,
+    };
+    let a = job::simulate(&c, &modal, &j, &full, &road, &[], None).unwrap();
+    let b = job::simulate(&c, &modal, &j, &part, &road, &[], None).unwrap();
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    // Lane 1 runs on the other girder, whose modes were not projected.
+    j.scenario.lane = 1;
+    let e = job::simulate(&c, &modal, &j, &part, &road, &[], None).unwrap_err();
+    assert!(e.to_string().contains("lane: 1 at β = 110°"), "{e}");
+}

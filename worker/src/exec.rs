@@ -308,6 +308,9 @@ impl Executor {
                     )
                 }),
             };
+            // Only the modes the campaign's lanes at β integrate are projected (bit for bit the
+            // values of a full projection; the others are never read).
+            let modes = job::case_modes(c, &self.modal, sc.beta_deg);
             Ok(timed(&STATS.deck_loads, &STATS.deck_loads_ns, || {
                 job::inputs_from_wind(
                     c,
@@ -317,6 +320,7 @@ impl Executor {
                     sc.beta_deg,
                     self.samples,
                     seed,
+                    &modes,
                 )
             }))
         })

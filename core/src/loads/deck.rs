@@ -22,6 +22,7 @@
 //! U sin β and fluctuation u^y — while `full` uses the whole along-flow speed U and û. The bridge starts
 //! from its static equilibrium under the mean wind (aeroelastic stiffness included) **(choice)**.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::coefficients::DeckCoefficients;
@@ -59,7 +60,11 @@ pub struct DeckWindLoads {
     pub dt: f64,
     /// Mean modal force.
     pub mean: Vec<f64>,
-    /// Mean + buffeting modal force per sample, layout [sample][mode].
+    /// Model indices of the modes whose buffeting series is projected (ascending); the others' series
+    /// is not computed and [`DeckWindLoads::add_at`] leaves their forces untouched.
+    pub modes: Vec<usize>,
+    /// Mean + buffeting modal force per sample of the projected modes, layout [sample][i] for mode
+    /// `modes[i]`.
     pub series: Vec<f32>,
     /// Modal aerodynamic damping and stiffness, row-major n_m × n_m.
     pub c_ae: Vec<f64>,
@@ -70,13 +75,19 @@ pub struct DeckWindLoads {
 
 impl DeckWindLoads {
     pub fn samples(&self) -> usize {
-        self.series.len() / self.n_modes.max(1)
+        self.series.len() / self.modes.len().max(1)
     }
 
-    /// Adds the modal force at time t (linear in time between samples) to `out`.
+    /// Whether the buffeting series of every mode in `modes` is projected.
+    pub fn projects(&self, modes: &[usize]) -> bool {
+        modes.iter().all(|n| self.modes.binary_search(n).is_ok())
+    }
+
+    /// Adds the modal force at time t (linear in time between samples) of every projected mode to
+    /// `out` (indexed by model mode).
     #[inline]
     pub fn add_at(&self, t: f64, out: &mut [f64]) {
-        let n = self.n_modes;
+        let n = self.modes.len();
         let ns = self.samples();
         if ns == 0 {
             return;
@@ -89,14 +100,14 @@ impl DeckWindLoads {
             &self.series[i * n..(i + 1) * n],
             &self.series[j * n..(j + 1) * n],
         );
-        for m in 0..n {
-            out[m] += a[m] as f64 + w * (b[m] as f64 - a[m] as f64);
+        for (i, &m) in self.modes.iter().enumerate() {
+            out[m] += a[i] as f64 + w * (b[i] as f64 - a[i] as f64);
         }
     }
 }
 
 /// Computes the deck loads of a wind record in deck axes (u^x, u^y, w) at angle β, for `samples`
-/// samples from t = 0.
+/// samples from t = 0, with the buffeting series of every mode.
 pub fn deck_wind_loads(
     modal: &ModalModel,
     field: &WindField<f32>,
@@ -104,6 +115,28 @@ pub fn deck_wind_loads(
     aero: &DeckAero,
     samples: usize,
 ) -> DeckWindLoads {
+    let all: Vec<usize> = (0..modal.n_modes()).collect();
+    deck_wind_loads_of(modal, field, beta_deg, aero, samples, &all)
+}
+
+/// Like [`deck_wind_loads`], with the buffeting series of the modes `modes` only (model indices,
+/// ascending): those a crossing integrates (e.g. the modes acting on the girders of the lanes a case
+/// angle is run on). Each projected value is bit for bit the one [`deck_wind_loads`] gives: a mode's
+/// sum runs over the deck points in the same order whatever else is projected, and the samples are
+/// split over the rayon pool's threads, which cannot change a value. The mean force, aeroelastic
+/// matrices and static state always cover every mode.
+pub fn deck_wind_loads_of(
+    modal: &ModalModel,
+    field: &WindField<f32>,
+    beta_deg: f64,
+    aero: &DeckAero,
+    samples: usize,
+    modes: &[usize],
+) -> DeckWindLoads {
+    assert!(
+        modes.windows(2).all(|w| w[0] < w[1]) && modes.iter().all(|&n| n < modal.n_modes()),
+        "projected modes must be ascending model indices"
+    );
     assert_eq!(
         field.frame,
         Frame::Deck,
@@ -210,31 +243,52 @@ pub fn deck_wind_loads(
         }
     }
     let samples = samples.min(field.n_steps);
-    let mut series = vec![0.0f32; samples * nm];
-    let mut u = vec![0.0; nd];
-    let mut w = vec![0.0; nd];
-    for t in 0..samples {
-        for (k, &j) in deck.iter().enumerate() {
-            let (ux, uy, wz) = (
-                field.series(0, j)[t] as f64,
-                field.series(1, j)[t] as f64,
-                field.series(2, j)[t] as f64,
-            );
-            u[k] = match aero.skew {
-                SkewRule::Cosine => uy,
-                SkewRule::Full => ux * cb + uy * sb,
-            };
-            w[k] = wz;
+    // Buffeting rows of the projected modes, point-major (au_t[k][i] for mode modes[i]), so that one
+    // sample's modal forces are accumulated across modes at once; each mode's sum runs over the deck
+    // points in their order, exactly as a dot product per mode would.
+    let np = modes.len();
+    let mut au_t = vec![0.0; nd * np];
+    let mut aw_t = vec![0.0; nd * np];
+    for (i, &n) in modes.iter().enumerate() {
+        for k in 0..nd {
+            au_t[k * np + i] = au[n * nd + k];
+            aw_t[k * np + i] = aw[n * nd + k];
         }
-        let row = &mut series[t * nm..(t + 1) * nm];
-        for n in 0..nm {
-            let (ru, rw) = (&au[n * nd..(n + 1) * nd], &aw[n * nd..(n + 1) * nd]);
-            let mut f = mean[n];
-            for k in 0..nd {
-                f += ru[k] * u[k] + rw[k] * w[k];
+    }
+    let mean_p: Vec<f64> = modes.iter().map(|&n| mean[n]).collect();
+    let mut series = vec![0.0f32; samples * np];
+    let chunk = 64;
+    let fill = |t0: usize, rows: &mut [f32]| {
+        let mut acc = vec![0.0f64; np];
+        for (dt_i, row) in rows.chunks_mut(np.max(1)).enumerate() {
+            let t = t0 + dt_i;
+            acc.copy_from_slice(&mean_p);
+            for (k, &j) in deck.iter().enumerate() {
+                let (ux, uy, wz) = (
+                    field.series(0, j)[t] as f64,
+                    field.series(1, j)[t] as f64,
+                    field.series(2, j)[t] as f64,
+                );
+                let u = match aero.skew {
+                    SkewRule::Cosine => uy,
+                    SkewRule::Full => ux * cb + uy * sb,
+                };
+                let (ru, rw) = (&au_t[k * np..(k + 1) * np], &aw_t[k * np..(k + 1) * np]);
+                for ((f, a), b) in acc.iter_mut().zip(ru).zip(rw) {
+                    *f += a * u + b * wz;
+                }
             }
-            row[n] = f as f32;
+            for (o, f) in row.iter_mut().zip(&acc) {
+                *o = *f as f32;
+            }
         }
+    };
+    if np > 0 {
+        // Samples are independent: the split over threads cannot change a value.
+        series
+            .par_chunks_mut(chunk * np)
+            .enumerate()
+            .for_each(|(c, rows)| fill(c * chunk, rows));
     }
     // Static equilibrium: (Ω² + K_ae) q = F_mean.
     let mut a = k_ae.clone();
@@ -248,6 +302,7 @@ pub fn deck_wind_loads(
     DeckWindLoads {
         n_modes: nm,
         dt: field.dt,
+        modes: modes.to_vec(),
         mean,
         series,
         c_ae,
