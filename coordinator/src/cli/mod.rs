@@ -15,11 +15,13 @@ mod inputs;
 mod npy;
 mod plan;
 mod probabilities;
+mod progress;
 mod protocol;
 mod report;
 mod results;
 mod retry;
 mod run;
+mod schema;
 mod serve;
 mod simulate;
 mod simulate_plot;
@@ -29,7 +31,7 @@ mod status;
 use std::path::PathBuf;
 
 use anyhow::Result;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use wvbi_core::wind::Frame;
 
 #[derive(Parser)]
@@ -50,10 +52,12 @@ struct Cli {
 enum Command {
     /// What a campaign's matrix amounts to: scenarios, chains, jobs, records and a time estimate.
     Plan {
+        /// The campaign file (TOML, e.g. examples/quick.toml).
         file: PathBuf,
         /// Cores to spread the estimate over (default: this machine's).
         #[arg(long)]
         cores: Option<usize>,
+        /// Print the counts and CPU-second estimates as one JSON object instead of the text summary.
         #[arg(long)]
         json: bool,
     },
@@ -104,16 +108,47 @@ enum Command {
     Retry(retry::RetryArgs),
     /// A consistent copy of a campaign database, also while a coordinator runs on it.
     Backup(retry::BackupArgs),
+    /// Shell completions generated from this command line, on stdout: `wvbi completions bash >
+    /// ~/.local/share/bash-completion/completions/wvbi` (zsh: a `_wvbi` file on $fpath; fish:
+    /// ~/.config/fish/completions/wvbi.fish).
+    Completions {
+        /// The shell: bash, zsh, fish, elvish or powershell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// The manual page (roff) generated from this command line: `wvbi man | man -l -`, or with --out
+    /// one page per command (wvbi.1, wvbi-run.1, …) for a man path.
+    Man {
+        /// Write wvbi.1 and a page per subcommand (wvbi-run.1, wvbi-bench-campaign.1, …) into this
+        /// folder instead of printing wvbi.1.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+    /// A JSON Schema of a file format, on stdout (`wvbi schema campaign > campaign.schema.json`).
+    Schema {
+        /// The format: `campaign` (the campaign TOML file).
+        #[arg(value_enum)]
+        which: SchemaKind,
+    },
     /// A worker in the benchmark's no-op mode (started by `wvbi bench farm`).
     #[command(hide = true)]
     BenchWorker {
+        /// The benchmark's coordinator, `http://host:port`.
         #[arg(long)]
         coordinator: String,
+        /// The benchmark campaign's token.
         #[arg(long)]
         token: String,
+        /// Jobs per lease.
         #[arg(long, default_value_t = 1000)]
         batch: usize,
     },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SchemaKind {
+    /// The campaign file (examples/paper.toml writes out every key).
+    Campaign,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -134,6 +169,7 @@ enum Dtype {
 enum InputsCommand {
     /// One turbulent wind record at every generated point: [3, N_p, N_t] fluctuations.
     Wind {
+        /// The campaign file whose wind settings, bridge and seed define the record.
         #[arg(long)]
         campaign: PathBuf,
         /// Wind incidence angle β, degrees (90 = crosswind from the south).
@@ -145,13 +181,16 @@ enum InputsCommand {
         /// Nominal 3-s gust level U_3s, m/s.
         #[arg(long)]
         gust: f64,
-        /// Record index.
+        /// Record index (0, 1, …; the same index gives the same record).
         #[arg(long)]
         record: u64,
-        #[arg(long)]
+        /// The output .npy file; its parameters and node list go beside it as the same name with .json.
+        #[arg(long, value_name = "FIELD.npy")]
         out: PathBuf,
+        /// Axes of the written fluctuations: `gp` (generation plane û, v̂, ŵ) or `deck` (u^x, u^y, w).
         #[arg(long, value_enum, default_value = "deck")]
         frame: FrameArg,
+        /// Element type of the .npy: `f64` or `f32` (half the size; the values rounded).
         #[arg(long, value_enum, default_value = "f64")]
         dtype: Dtype,
         /// Print measured against target statistics.
@@ -160,15 +199,19 @@ enum InputsCommand {
     },
     /// One two-track road record: [2, N_x] (row 0 windward, row 1 leeward).
     Road {
+        /// The campaign file whose road settings and seed define the record.
         #[arg(long)]
         campaign: PathBuf,
+        /// Record index (0, 1, …; the same index gives the same record).
         #[arg(long)]
         record: u64,
         /// Distance between the wheel tracks, m (default: the campaign's road.default_track_distance_m).
         #[arg(long)]
         track_distance: Option<f64>,
-        #[arg(long)]
+        /// The output .npy file; its parameters go beside it as the same name with .json.
+        #[arg(long, value_name = "ROAD.npy")]
         out: PathBuf,
+        /// Print measured against target statistics (variance, spectrum, track coherence).
         #[arg(long)]
         stats: bool,
     },
@@ -178,12 +221,18 @@ enum InputsCommand {
 enum BridgeCommand {
     /// Build the modal model of a bridge file (or convert a modal folder) into a native .json file.
     Build {
+        /// A bridge .toml (FE model or `[simply_supported]` beam) or a modal folder (MDyn/ABAQUS text
+        /// files).
         file: PathBuf,
-        #[arg(long)]
+        /// The native modal .json file to write.
+        #[arg(long, value_name = "MODES.json")]
         out: PathBuf,
     },
     /// Print each mode: frequency, damping, kind, girder and where it peaks.
-    Info { modes: PathBuf },
+    Info {
+        /// A native modal .json file (`wvbi bridge build` output).
+        modes: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -216,8 +265,10 @@ struct SimulateArgs {
     /// Replay form: the job id (as `wvbi results` lists it).
     #[arg(long)]
     job: Option<u64>,
+    /// Driving speed, km/h (give this or --speed-mph).
     #[arg(long, conflicts_with = "speed_mph")]
     speed_kmh: Option<f64>,
+    /// Driving speed, mph (give this or --speed-kmh).
     #[arg(long)]
     speed_mph: Option<f64>,
     /// Validation form: `flat` or a file with columns x, z [, z of the second track] in metres.
@@ -248,7 +299,9 @@ struct SimulateArgs {
     /// Time histories as CSV (required in the validation form).
     #[arg(long)]
     out: Option<PathBuf>,
-    #[arg(long)]
+    /// Write the accident ratios η_o, η_s, η_y, η_G with their times and positions as JSON to this
+    /// file.
+    #[arg(long, value_name = "S.json")]
     summary_json: Option<PathBuf>,
     /// Draw the crossing (tyre reactions and accident ratios against the vehicle's position, as the
     /// paper's Figs 5 and 6) to FILE.svg or FILE.png; the extension chooses the format.
@@ -260,6 +313,7 @@ struct SimulateArgs {
 enum BenchCommand {
     /// The coordinator alone: no-op worker processes over loopback gRPC, every result committed.
     Farm {
+        /// No-op jobs to run through the coordinator (the paper's expected campaign is about 85 000).
         #[arg(long, default_value_t = 85_000)]
         jobs: u64,
         /// Worker processes.
@@ -268,6 +322,7 @@ enum BenchCommand {
         /// Jobs per lease.
         #[arg(long, default_value_t = 1000)]
         batch: usize,
+        /// Print one JSON object instead of the text summary.
         #[arg(long)]
         json: bool,
     },
@@ -280,9 +335,12 @@ enum BenchCommand {
         /// Records per scenario run (the first ones).
         #[arg(long, default_value_t = 5)]
         records: u64,
-        /// Solver threads of the local worker (default: all cores).
+        /// Jobs the local worker runs at once, one solver thread each (default: all cores); one
+        /// local worker, in this process, as `wvbi run --workers`.
         #[arg(long)]
         workers: Option<usize>,
+        /// Print one JSON object instead of the text summary (the figure is stored for `wvbi plan`
+        /// either way).
         #[arg(long)]
         json: bool,
     },
@@ -294,6 +352,7 @@ enum BenchCommand {
         /// Runs per speed (the median is reported).
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        /// Print one JSON object instead of the text summary.
         #[arg(long)]
         json: bool,
     },
@@ -307,6 +366,7 @@ enum BenchCommand {
         /// `wvbi results --db`.
         #[arg(long)]
         db: Option<PathBuf>,
+        /// Print one JSON object instead of the text summary.
         #[arg(long)]
         json: bool,
     },
@@ -319,6 +379,7 @@ enum BenchCommand {
         /// Keep the last report in this folder.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Print one JSON object instead of the text summary.
         #[arg(long)]
         json: bool,
     },
@@ -571,6 +632,16 @@ fn run(cli: Cli) -> Result<()> {
             token,
             batch,
         } => bench_farm::bench_worker(coordinator, token, batch),
+        Command::Completions { shell } => {
+            let mut buf = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "wvbi", &mut buf);
+            output::bytes(&buf);
+            Ok(())
+        }
+        Command::Man { out } => man(out),
+        Command::Schema {
+            which: SchemaKind::Campaign,
+        } => schema::print_campaign(),
         Command::Run(a) => run::run(a),
         Command::Serve(a) => serve::serve(a),
         Command::Status(a) => status::status(a),
@@ -580,6 +651,26 @@ fn run(cli: Cli) -> Result<()> {
         Command::Retry(a) => retry::retry(a),
         Command::Backup(a) => retry::backup(a),
     }
+}
+
+/// `wvbi man [--out DIR]`.
+fn man(out: Option<PathBuf>) -> Result<()> {
+    let cmd = Cli::command();
+    match out {
+        None => {
+            let mut buf = Vec::new();
+            clap_mangen::Man::new(cmd).render(&mut buf)?;
+            output::bytes(&buf);
+        }
+        Some(dir) => {
+            std::fs::create_dir_all(&dir)
+                .map_err(|e| anyhow::anyhow!("--out {}: {e}", dir.display()))?;
+            clap_mangen::generate_to(cmd, &dir)
+                .map_err(|e| anyhow::anyhow!("--out {}: {e}", dir.display()))?;
+            eprintln!("manual pages written to {}", dir.display());
+        }
+    }
+    Ok(())
 }
 
 /// The campaign a benchmark runs: the given file, or the embedded paper campaign.
@@ -631,4 +722,47 @@ fn aero(file: &std::path::Path, vehicle: Option<&str>, lane: Option<u32>) -> Res
     let text = table.to_csv(&format!("{}, vehicle {}: {source}", file.display(), v.name));
     output::bytes(text.as_bytes());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    // Test code: a failure is a test failure.
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use clap::CommandFactory;
+
+    /// Every argument of `cmd` and its subcommands with no help text, as `wvbi sub --arg`.
+    fn undocumented(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
+        for a in cmd.get_arguments() {
+            let id = a.get_id().as_str();
+            if id == "help" || id == "version" {
+                continue;
+            }
+            if a.get_help().is_none_or(|h| h.to_string().trim().is_empty()) {
+                let name = a
+                    .get_long()
+                    .map_or_else(|| format!("<{id}>"), |l| format!("--{l}"));
+                out.push(format!("{path} {name}"));
+            }
+        }
+        for sub in cmd.get_subcommands() {
+            if sub.get_name() == "help" {
+                continue;
+            }
+            undocumented(sub, &format!("{path} {}", sub.get_name()), out);
+        }
+    }
+
+    #[test]
+    fn every_argument_has_help() {
+        let cmd = super::Cli::command();
+        cmd.clone().debug_assert();
+        let mut missing = Vec::new();
+        undocumented(&cmd, "wvbi", &mut missing);
+        assert!(
+            missing.is_empty(),
+            "arguments without help text:\n  {}",
+            missing.join("\n  ")
+        );
+    }
 }
