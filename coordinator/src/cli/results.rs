@@ -14,6 +14,9 @@ use super::output::{emit, Cell, Format};
 
 /// Stored results: η maxima per job, or with --vc the critical speed V_c per record.
 ///
+/// A filter (--beta, --lane, --gust, --vehicle, --record, --solver-version) with a value the
+/// campaign does not have is an error (exit status 1) that lists the values it has.
+///
 /// `eta_*` and `governing` are the reading the campaign assesses (`solver.assess`, named in the
 /// `assess` column), the one V_c follows; CSV and JSON add both readings in full (`deck_*`: front
 /// axle on the deck to rear axle off it; `crossing_*`: approach and run-out included), the table
@@ -388,6 +391,10 @@ pub fn results(a: ResultsArgs) -> Result<()> {
         .transpose()?;
     runtime()?.block_on(async move {
         let store = open(&db).await?;
+        if let Err(e) = check_filter(&store, &filter).await {
+            store.close().await;
+            return Err(e);
+        }
         if a.probabilities {
             let assess = assess_of(&store).await?;
             let states = store.ladder_states(&filter).await?;
@@ -525,6 +532,132 @@ pub fn results(a: ResultsArgs) -> Result<()> {
         store.close().await;
         Ok(())
     })
+}
+
+/// A value list for people: `70, 110` (floats shortest, as written in the campaign file).
+fn values<T: std::fmt::Display>(v: &[T]) -> String {
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Refuses a filter that matches nothing the campaign has (a value of --beta, --lane, --gust,
+/// --vehicle, --record or --solver-version it does not have, or a combination of values no scenario
+/// has), naming the filter and the values that exist, rather than printing an empty table: every
+/// results mode (η, --vc, --stats, --cwc, --probabilities, --protocol) calls it first.
+pub(super) async fn check_filter(store: &dyn CampaignStore, filter: &Filter) -> Result<()> {
+    let given = filter.beta.is_some()
+        || filter.lane.is_some()
+        || filter.gust.is_some()
+        || filter.vehicle.is_some()
+        || filter.record.is_some();
+    if given {
+        let Some(campaign) = stored_campaign(store).await? else {
+            return Ok(());
+        };
+        let scenarios = wvbi_core::plan::scenarios(&campaign);
+        let quota = campaign
+            .spec
+            .matrix
+            .as_ref()
+            .map_or(0, |m| m.records.quota());
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-6;
+        fn distinct<T: PartialEq + Clone>(it: impl Iterator<Item = T>) -> Vec<T> {
+            let mut out: Vec<T> = Vec::new();
+            for x in it {
+                if !out.contains(&x) {
+                    out.push(x);
+                }
+            }
+            out
+        }
+        if let Some(b) = filter.beta {
+            let mut have = distinct(scenarios.iter().map(|s| s.beta_deg));
+            have.sort_by(f64::total_cmp);
+            anyhow::ensure!(
+                have.iter().any(|&h| close(h, b)),
+                "no results match --beta {b}; the campaign has β = {} (degrees)",
+                values(&have)
+            );
+        }
+        if let Some(l) = filter.lane {
+            let mut have = distinct(scenarios.iter().map(|s| s.lane));
+            have.sort_unstable();
+            anyhow::ensure!(
+                have.contains(&l),
+                "no results match --lane {l}; the campaign has lane {}",
+                values(&have)
+            );
+        }
+        if let Some(g) = filter.gust {
+            let mut have = distinct(scenarios.iter().map(|s| s.u3s));
+            have.sort_by(f64::total_cmp);
+            anyhow::ensure!(
+                have.iter().any(|&h| close(h, g)),
+                "no results match --gust {g}; the campaign has U_3s = {} (m/s)",
+                values(&have)
+            );
+        }
+        if let Some(v) = &filter.vehicle {
+            let have = distinct(scenarios.iter().map(|s| s.vehicle.clone()));
+            anyhow::ensure!(
+                have.contains(v),
+                "no results match --vehicle {v}; the campaign has vehicle {}",
+                values(&have)
+            );
+        }
+        if let Some(r) = filter.record {
+            anyhow::ensure!(
+                r < quota,
+                "no results match --record {r}; the campaign has records 0 to {}",
+                quota.saturating_sub(1)
+            );
+        }
+        let any = scenarios.iter().any(|s| {
+            filter.beta.is_none_or(|b| close(s.beta_deg, b))
+                && filter.lane.is_none_or(|l| s.lane == l)
+                && filter.gust.is_none_or(|g| close(s.u3s, g))
+                && filter.vehicle.as_ref().is_none_or(|v| &s.vehicle == v)
+        });
+        if !any {
+            let cases = campaign.spec.matrix.as_ref().map_or(String::new(), |m| {
+                m.cases
+                    .iter()
+                    .map(|c| format!("lane {}: β = {}", c.lane, values(&c.beta_deg)))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            });
+            anyhow::bail!(
+                "no results match{}{}: no scenario of the campaign has these values together; its \
+                 cases are {cases}",
+                filter
+                    .beta
+                    .map_or(String::new(), |b| format!(" --beta {b}")),
+                filter
+                    .lane
+                    .map_or(String::new(), |l| format!(" --lane {l}")),
+            );
+        }
+    }
+    if let Some(v) = &filter.solver_version {
+        let have: Vec<String> = store
+            .solver_versions()
+            .await?
+            .into_iter()
+            .map(|c| c.solver_version)
+            .collect();
+        anyhow::ensure!(
+            have.contains(v),
+            "no results match --solver-version {v}; the campaign's results are of solver version {}",
+            if have.is_empty() {
+                "none yet (nothing has run)".to_string()
+            } else {
+                values(&have)
+            }
+        );
+    }
+    Ok(())
 }
 
 /// `wvbi failed`.
