@@ -123,15 +123,15 @@ pub fn inputs(c: &Campaign, records: usize, json_out: bool) -> Result<()> {
             g("wind_next_record_s")
         );
         outln!(
-            "  wind, amortised over 100 records           {:>9.3} s   (target ≤ 0.5 s)",
+            "  wind, amortised over 100 records           {:>9.3} s   (issue target: ≤ 0.5 s)",
             g("wind_amortised_100_s")
         );
         outln!(
-            "  road pair (median)                         {:>9.4} s   (target ≤ 0.05 s)",
+            "  road pair (median)                         {:>9.4} s   (issue target: ≤ 0.05 s)",
             g("road_pair_s")
         );
         outln!(
-            "  cached record (f32, {:.0} s window)          {:>9.1} MB  (target ≤ 150 MB)",
+            "  cached record (f32, {:.0} s window)          {:>9.1} MB  (issue target: ≤ 150 MB)",
             g("record_window_s"),
             g("record_bytes") / 1e6
         );
@@ -143,6 +143,7 @@ pub fn inputs(c: &Campaign, records: usize, json_out: bool) -> Result<()> {
             "  peak RSS                                   {:>9.1} MB",
             g("peak_rss_mb")
         );
+        outln!("  (figures of this machine at this moment; its speed varies with load)");
     }
     Ok(())
 }
@@ -221,7 +222,7 @@ pub fn simulate(c: &Campaign, repeats: usize, json_out: bool) -> Result<()> {
             result["modes"], result["active_modes"], result["dof"]
         );
         outln!(
-            "  50 mph: {:>8.2} ms per simulation, {} steps (target ≤ 20 ms)",
+            "  50 mph: {:>8.2} ms per simulation, {} steps (issue target: ≤ 20 ms; this machine's speed varies with load)",
             g("ms_per_simulation_50mph"),
             result["steps_50mph"]
         );

@@ -153,7 +153,12 @@ pub fn bench_farm(jobs: u64, workers: usize, batch: usize, json: bool) -> Result
             outln!("{out}");
         } else {
             outln!(
-                "bench farm: {total} jobs, {workers} no-op worker processes over loopback gRPC, lease batch {batch}"
+                "bench farm: {total} jobs, {} over loopback gRPC, lease batch {batch}",
+                super::progress::count(
+                    workers as u64,
+                    "no-op worker process",
+                    "no-op worker processes"
+                )
             );
             outln!(
                 "  {:.0} jobs/s end to end (every result committed), {:.2} s",

@@ -48,7 +48,10 @@ pub fn bench_report(repeats: usize, keep: Option<PathBuf>, json: bool) -> Result
         bail!("no repeat")
     };
     if !info.complete {
-        bail!("the synthetic campaign is not finished: {:?}", info.missing);
+        bail!(
+            "the synthetic campaign is not finished: {}",
+            info.missing.join("; ")
+        );
     }
     let bytes: u64 = files
         .iter()
@@ -81,7 +84,7 @@ pub fn bench_report(repeats: usize, keep: Option<PathBuf>, json: bool) -> Result
     } else {
         outln!(
             "wvbi report of a finished synthetic paper campaign ({} scenarios × {} records, {} results) \
-             on one thread: {median:.2} s median of {repeats} (min {:.2}, max {:.2}; target ≤ 10 s): \
+             on one thread: {median:.2} s median of {repeats} (min {:.2}, max {:.2}; issue target: ≤ 10 s; this machine's speed varies with load): \
              {} tables, {figures} figure files, {} files, {:.1} MB",
             info.scenarios,
             info.records_decided / info.scenarios.max(1) as u64,

@@ -391,13 +391,13 @@ pub fn bench_stats(repeats: usize, keep_db: Option<PathBuf>, json: bool) -> Resu
         ex.records
     );
     outln!(
-        "  bootstrap tables in memory, one thread           {:>8.3} s   ({:.3}–{:.3}; target ≤ 2 s)",
+        "  bootstrap tables in memory, one thread           {:>8.3} s   ({:.3}–{:.3}; issue target: ≤ 2 s)",
         tables_s,
         tables_min,
         tables_max
     );
     outln!(
-        "  results --stats from the stored curves ({:>3}/{})  {:>8.1} ms  ({:.1}–{:.1}; target ≤ 200 ms)",
+        "  results --stats from the stored curves ({:>3}/{})  {:>8.1} ms  ({:.1}–{:.1}; issue target: ≤ 200 ms)",
         sources.stored,
         ex.scenarios.len(),
         store_s * 1e3,
@@ -414,7 +414,8 @@ pub fn bench_stats(repeats: usize, keep_db: Option<PathBuf>, json: bool) -> Resu
     );
     outln!(
         "  medians of {repeats} runs (min–max); `results --stats` timed from opening the database to the \
-         rendered table; the rows of all three are the same (checked)"
+         rendered table; the rows of all three are the same (checked); this machine's speed varies \
+         with load"
     );
     outln!(
         "  (not timed above) store of {jobs} jobs and {results} results built in {build_s:.1} s; a \

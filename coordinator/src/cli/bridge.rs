@@ -18,10 +18,10 @@ pub fn build(file: &Path, out: &Path) -> Result<()> {
     let json = native::to_json(&m);
     write_atomic(out, |w| std::io::Write::write_all(w, json.as_bytes()))?;
     outln!(
-        "wrote {} ({} modes, {} girders)",
+        "wrote {} ({}, {})",
         out.display(),
-        m.n_modes(),
-        m.girders.len()
+        super::progress::count(m.n_modes() as u64, "mode", "modes"),
+        super::progress::count(m.girders.len() as u64, "girder", "girders")
     );
     Ok(())
 }
@@ -45,10 +45,10 @@ fn write_info(path: &Path) -> Result<()> {
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
-        "{}: {} modes, {} girder(s)",
+        "{}: {}, {}",
         m.name,
-        m.n_modes(),
-        m.girders.len()
+        super::progress::count(m.n_modes() as u64, "mode", "modes"),
+        super::progress::count(m.girders.len() as u64, "girder", "girders")
     )?;
     for g in &m.girders {
         writeln!(

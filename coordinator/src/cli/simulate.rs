@@ -316,9 +316,10 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
     outln!("  eta_s {}", show(read.eta_s));
     outln!("  eta_y {}", show(read.eta_y));
     outln!(
-        "  eta_G {}  governed by {:?}",
+        "  eta_G {}  governed by {}",
         show(read.eta_g),
         read.governing
+            .map_or("no mode (no ratio recorded)", mode_name)
     );
     outln!(
         "  eta_G over the deck {}, over the whole crossing {}",
@@ -438,13 +439,13 @@ pub fn replay(
                 .all(|(a, b)| a.map(f64::to_bits) == b.map(f64::to_bits));
             if !same {
                 bail!(
-                    "job {job}: the replay DIFFERS from the stored result (stored η_G {:?} over the \
-                     crossing and {:?} over the deck, now {:?} and {:?}): another build or CPU \
+                    "job {job}: the replay DIFFERS from the stored result (stored η_G {} over the \
+                     crossing and {} over the deck, now {} and {}): another build or CPU \
                      features?",
-                    stored[3],
-                    stored_deck[3],
-                    got[3],
-                    got_deck[3]
+                    eta_text(stored[3]),
+                    eta_text(stored_deck[3]),
+                    eta_text(got[3]),
+                    eta_text(got_deck[3])
                 );
             }
             outln!("  identical to the stored result, bit for bit");
@@ -452,4 +453,18 @@ pub fn replay(
         _ => outln!("  the job has no stored result yet"),
     }
     Ok(())
+}
+
+/// An accident mode's name as the results tables write it.
+fn mode_name(m: wvbi_core::solver::AccidentMode) -> &'static str {
+    match m {
+        wvbi_core::solver::AccidentMode::Overturning => "overturning",
+        wvbi_core::solver::AccidentMode::SideSlip => "side_slip",
+        wvbi_core::solver::AccidentMode::Yawing => "yawing",
+    }
+}
+
+/// An η maximum for a message: its value in full, or "none" when there is none.
+fn eta_text(v: Option<f64>) -> String {
+    v.map_or_else(|| "none".into(), |v| v.to_string())
 }

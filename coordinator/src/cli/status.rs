@@ -194,13 +194,13 @@ fn text(db: &Path, s: &Status) -> String {
     p!("  workers: {}", s.workers.len());
     for w in &s.workers {
         p!(
-            "    #{} {} on {} ({} threads, {}): {} results, last seen {:.0} s ago",
+            "    #{} {} on {} ({}, solver version {}): {}, last seen {:.0} s ago",
             w.id,
             w.name,
             w.hostname,
-            w.threads,
+            super::progress::count(w.threads as u64, "thread", "threads"),
             w.solver_version,
-            w.results,
+            super::progress::count(w.results, "result", "results"),
             w.last_seen_s_ago
         );
     }

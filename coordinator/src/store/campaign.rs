@@ -325,7 +325,9 @@ fn compare_records(x: &Records, y: &Records, added: &mut Vec<String>, refused: &
                 what.push(format!("target Ŵ95 {} → {}", a.target_w95, b.target_w95));
             }
             if a.rule != b.rule {
-                what.push(format!("rule {:?} → {:?}", a.rule, b.rule));
+                let name =
+                    |r| serde_json::to_value(r).map_or_else(|_| String::new(), |v| v.to_string());
+                what.push(format!("rule {} → {}", name(a.rule), name(b.rule)));
             }
             if !what.is_empty() {
                 added.push(format!(
