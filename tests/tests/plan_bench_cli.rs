@@ -86,16 +86,45 @@ fn benchmarks_report_their_figures() {
 
 #[test]
 fn bench_campaign_reports_its_split_and_builds_each_wind_record_once() {
-    let b = json(&[
-        "bench",
-        "campaign",
-        "examples/quick.toml",
-        "--records",
-        "1",
-        "--workers",
-        "1",
-        "--json",
-    ]);
+    // The measured cost goes to a file of this test, not the user's ~/.cache/wvbi/cost.json.
+    let dir = tempfile::tempdir().unwrap();
+    let cost = dir.path().join("cost.json");
+    let o = std::process::Command::new(common::wvbi())
+        .args([
+            "bench",
+            "campaign",
+            "examples/quick.toml",
+            "--records",
+            "1",
+            "--workers",
+            "1",
+            "--json",
+        ])
+        .env("WVBI_COST_FILE", &cost)
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    // `wvbi plan` prices its estimate with the stored figure and says so.
+    let stored: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cost).unwrap()).unwrap();
+    assert!(stored["cpu_s_per_simulation"]
+        .as_f64()
+        .is_some_and(|v| v > 0.0));
+    assert_eq!(stored["campaign"], "quick");
+    assert_eq!(b["cost_file"], cost.to_str().unwrap());
+    let p = std::process::Command::new(common::wvbi())
+        .args(["plan", "examples/quick.toml"])
+        .env("WVBI_COST_FILE", &cost)
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&p.stdout);
+    assert!(
+        text.contains("measured on this machine by `wvbi bench campaign examples/quick.toml`"),
+        "{text}"
+    );
     for k in [
         "wall_s",
         "simulations",

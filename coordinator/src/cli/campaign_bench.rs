@@ -96,7 +96,14 @@ pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> 
     let db = dir.path().join("bench.wvbi.sqlite");
     let (c0, cpu0) = (counters(), process_cpu_s());
     let t0 = std::time::Instant::now();
-    super::run::run_sources(&src, &campaign, &db, threads, true, false)?;
+    super::run::run_sources(
+        &src,
+        &campaign,
+        &db,
+        threads,
+        super::run::Progress::Quiet,
+        false,
+    )?;
     let wall = t0.elapsed().as_secs_f64();
     let (c1, cpu1) = (counters(), process_cpu_s());
     let d = |a: f64, b: f64| b - a;
@@ -120,6 +127,30 @@ pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> 
     let scale = full_records as f64 / k as f64;
     let extrapolated = wall * scale;
     let rss = peak_rss_mb();
+    // The figure `wvbi plan` prices its estimate with (a failure to store it is only a warning).
+    let stored = if cpu.is_finite() && sims > 0 {
+        let cost = super::plan::MeasuredCost {
+            cpu_s_per_simulation: cpu / sims as f64,
+            campaign: campaign.spec.name.clone(),
+            file: file.display().to_string(),
+            records: k,
+            threads,
+            unix_s: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+        };
+        match super::plan::store_cost(&cost) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!(
+                    "warning: the measured cost per simulation was not stored for `wvbi plan`: {e}"
+                );
+                None
+            }
+        }
+    } else {
+        None
+    };
     if json {
         let mut split_json = serde_json::Map::new();
         for (name, s) in split {
@@ -152,14 +183,15 @@ pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> 
                 "worker_peak_rss_mb": rss,
                 "full_expected_simulations": full_plan.jobs_expected,
                 "extrapolated_full_wall_s": extrapolated,
+                "cost_file": stored.as_ref().map(|p| p.display().to_string()),
             })
         );
         return Ok(());
     }
     outln!(
-        "{}: the first {k} of {full_records} records of every scenario, local worker with {threads} solver thread{}",
+        "{}: the first {k} of {full_records} records of every scenario, local worker with {}",
         campaign.spec.name,
-        if threads == 1 { "" } else { "s" }
+        super::progress::count(threads as u64, "solver thread", "solver threads")
     );
     outln!(
         "  wall {wall:.1} s, {sims} simulations ({:.1}/s), CPU {cpu:.1} s = {cpu_ms:.1} ms per simulation",
@@ -188,9 +220,15 @@ pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> 
         rss.map_or("unknown".into(), |r| format!("{r:.0} MB"))
     );
     outln!(
-        "  the full campaign ({full_records} records, about {} simulations expected): about {:.1} min wall at this rate (this run × {scale:.1})",
+        "  the full campaign ({full_records} records, about {} simulations expected): about {} wall at this rate (this run × {scale:.1}; this machine's speed varies with load)",
         full_plan.jobs_expected,
-        extrapolated / 60.0
+        super::progress::duration(extrapolated)
     );
+    if let Some(p) = &stored {
+        outln!(
+            "  CPU per simulation stored in {} for `wvbi plan`",
+            p.display()
+        );
+    }
     Ok(())
 }

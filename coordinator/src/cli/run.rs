@@ -21,12 +21,19 @@ pub struct RunArgs {
     /// The campaign database (default: <campaign name>.wvbi.sqlite in the current directory).
     #[arg(long)]
     pub db: Option<PathBuf>,
-    /// Solver threads of the local worker (default: all cores).
-    #[arg(long)]
-    pub workers: Option<usize>,
-    /// No progress bar.
+    /// Jobs the local worker runs at once, one solver thread each (default: all cores). There is one
+    /// local worker, inside this process; more machines join a campaign through `wvbi serve` and
+    /// `wvbi-worker`. Results do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub workers: Option<u64>,
+    /// No progress: neither the bar nor the log lines.
     #[arg(long)]
     pub quiet: bool,
+    /// When stderr is not a terminal (a batch job, nohup, a pipe): write a progress line (jobs
+    /// done/expected, rate over the last minute, ETA) every this many seconds, and one when the run
+    /// ends. On a terminal a progress bar is drawn instead.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
+    pub progress_every: u64,
     /// Continue a campaign whose stored results came from another solver version (new results are
     /// marked with this build's; see docs/solver.md, "Solver version").
     #[arg(long)]
@@ -88,15 +95,39 @@ pub async fn summary(store: &dyn CampaignStore, db: &Path) -> Result<()> {
     Ok(())
 }
 
-fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
-    let bar = if quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
+/// How `run` shows its progress.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Progress {
+    /// Nothing (`--quiet`, `wvbi bench campaign`).
+    Quiet,
+    /// A bar on a terminal.
+    Bar,
+    /// A log line every so many seconds, and one at the end.
+    Lines { every_s: u64 },
+}
+
+impl Progress {
+    /// The bar when stderr is a terminal, log lines every `every_s` seconds otherwise.
+    pub fn of(quiet: bool, every_s: u64) -> Progress {
+        if quiet {
+            Progress::Quiet
+        } else if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            Progress::Bar
+        } else {
+            Progress::Lines { every_s }
+        }
+    }
+}
+
+fn progress_bar(progress: Progress) -> indicatif::ProgressBar {
+    let bar = if progress == Progress::Bar {
         indicatif::ProgressBar::new(0)
+    } else {
+        indicatif::ProgressBar::hidden()
     };
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} jobs ({per_sec}, ETA {eta}) {msg}",
+            "{elapsed_precise} [{bar:40}] {pos}/{len} jobs, expected ({per_sec}, ETA {eta}) {msg}",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> "),
@@ -110,14 +141,17 @@ pub fn run(a: RunArgs) -> Result<()> {
     let db = a.db.unwrap_or_else(|| default_db(&campaign.spec.name));
     let threads = a
         .workers
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .map_or_else(
+            || std::thread::available_parallelism().map_or(1, |n| n.get()),
+            |n| n as usize,
+        )
         .max(1);
     run_sources(
         &src,
         &campaign,
         &db,
         threads,
-        a.quiet,
+        Progress::of(a.quiet, a.progress_every),
         a.accept_solver_change,
     )
 }
@@ -129,13 +163,12 @@ pub fn run_sources(
     campaign: &wvbi_core::Campaign,
     db: &Path,
     threads: usize,
-    quiet: bool,
+    progress: Progress,
     accept_solver_change: bool,
 ) -> Result<()> {
-    let a = (quiet, accept_solver_change);
     let db = db.to_path_buf();
+    let plan = wvbi_core::plan::plan(campaign);
     runtime()?.block_on(async move {
-        let (quiet, accept_solver_change) = a;
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
         let prepared = service::prepare(&*store, src, campaign, accept_solver_change).await?;
         describe(&prepared, &db);
@@ -157,7 +190,7 @@ pub fn run_sources(
             store.close().await;
             return Ok(());
         }
-        let outcome = drive(&running, token, threads, quiet).await;
+        let outcome = drive(&running, token, threads, progress, &plan).await;
         running.stop().await?;
         let (interrupted, elapsed) = outcome?;
         let c = store.state_counts().await?;
@@ -184,7 +217,8 @@ async fn drive(
     running: &Running,
     token: String,
     threads: usize,
-    quiet: bool,
+    progress: Progress,
+    plan: &wvbi_core::plan::Plan,
 ) -> Result<(bool, f64)> {
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let cfg = wvbi_worker::Config {
@@ -204,7 +238,10 @@ async fn drive(
     let t0 = Instant::now();
     let c0 = running.shared.counts();
     let done0 = c0.finished();
-    let bar = progress_bar(quiet);
+    let bar = progress_bar(progress);
+    let expected = super::progress::Expected::new(plan, c0);
+    let mut rate = super::progress::Rate::new(t0, c0.finished());
+    let mut last_line = t0;
     let mut finished = running.shared.finished.subscribe();
     let mut broken = running.shared.broken.subscribe();
     let mut tick = tokio::time::interval(Duration::from_millis(200));
@@ -232,9 +269,7 @@ async fn drive(
         let c = running.shared.counts();
         // Records an adaptive design holds back are not work to do (until it releases them).
         let held = running.shared.held_jobs();
-        let total = (c.open() + c.finished())
-            .saturating_sub(held)
-            .max(c.finished());
+        let total = (expected.total(c, held) as usize).max(c.finished());
         bar.set_length((total - done0) as u64);
         bar.set_position((c.finished() - done0) as u64);
         bar.set_message(if c.failed > 0 {
@@ -247,9 +282,32 @@ async fn drive(
             let _ = stop_tx.send(true);
             bail!("the store failed: {e}; run again to resume from what was committed");
         }
+        if let Progress::Lines { every_s } = progress {
+            let now = Instant::now();
+            let r = rate.update(now, c.finished());
+            if now.duration_since(last_line).as_secs() >= every_s {
+                last_line = now;
+                eprintln!(
+                    "{}",
+                    super::progress::log_line(c.finished() as u64, total as u64, r, c.failed)
+                );
+            }
+        }
         if interrupted || *finished.borrow() {
             break;
         }
+    }
+    if let Progress::Lines { .. } = progress {
+        let c = running.shared.counts();
+        let ran = c.finished() - done0;
+        let s = t0.elapsed().as_secs_f64();
+        eprintln!(
+            "progress: {} {}/{} jobs in {s:.1} s ({:.2} jobs/s)",
+            if interrupted { "stopped at" } else { "done" },
+            c.finished(),
+            (expected.total(c, running.shared.held_jobs()) as usize).max(c.finished()),
+            ran as f64 / s.max(1e-9),
+        );
     }
     if interrupted {
         bar.abandon_with_message("interrupted");
