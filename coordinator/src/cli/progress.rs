@@ -36,7 +36,7 @@ pub fn count(n: u64, singular: &str, plural: &str) -> String {
 pub struct Expected {
     /// The planned share of the waiting rungs (every rung but the first of each chain) that runs.
     prior: f64,
-    /// Weight of the prior, in rungs.
+    /// Weight of the prior, in rungs (the number of chains, at least 20).
     weight: f64,
     committed0: usize,
     skipped0: usize,
@@ -55,7 +55,9 @@ impl Expected {
         };
         Expected {
             prior,
-            weight: 20.0,
+            // As strong as one rung per chain: the first rungs released are the low, mostly safe
+            // speeds, so what the ladders have done only counts once many have been resolved.
+            weight: chains.max(20.0),
             committed0: committed(start),
             skipped0: start.skipped,
         }
