@@ -17,6 +17,12 @@
 #   WVBI_TIMEOUT        seconds to wait for the campaign (default 7200); then everything is cancelled
 #   WVBI_KEEP_DAEMONS=1 leave the daemons this script started running
 #   WVBI_SLURM_CONF_FORCE=1  replace an /etc/slurm/slurm.conf that this script did not write
+#   WVBI_NO_INSTALL=1   never install packages: stop and name the missing ones instead
+#
+# Prerequisites, checked before anything is installed or started: root, the built binaries
+# (cargo build --release --bin wvbi --bin wvbi-worker; about 4-5 min the first time on two cores),
+# the campaign file, and Debian's slurm-wlm and munge (installed with apt-get if missing, after
+# saying so, unless WVBI_NO_INSTALL=1).
 set -euo pipefail
 
 script_dir=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -31,7 +37,7 @@ log() { echo "run-local: $*" >&2; }
 die() { log "$*"; exit 1; }
 
 usage() {
-    sed -n '2,20p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
+    sed -n '2,27p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
     exit 2
 }
 
@@ -121,11 +127,24 @@ trap cleanup EXIT
 trap 'exit 130' INT
 trap 'exit 143' TERM
 
+# --- 0. prerequisites, before anything is installed or started ---------------------------------
+if [[ $mode == campaign ]]; then
+    [[ -f $campaign ]] || die "no campaign file $campaign"
+    bin_dir=${WVBI_BIN_DIR:-target/release}
+    bin_dir=$(cd "$bin_dir" 2>/dev/null && pwd) || die "no binary folder ${WVBI_BIN_DIR:-target/release}: build both binaries first (cargo build --release --bin wvbi --bin wvbi-worker)"
+    [[ -x $bin_dir/wvbi && -x $bin_dir/wvbi-worker ]] || die "$bin_dir lacks wvbi or wvbi-worker: build both first (cargo build --release --bin wvbi --bin wvbi-worker)"
+fi
+missing=()
+command -v slurmctld >/dev/null && command -v slurmd >/dev/null || missing+=(slurm-wlm)
+command -v munged >/dev/null || missing+=(munge)
+
 # --- 1. packages --------------------------------------------------------------------------------
-if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null || ! command -v munged >/dev/null; then
-    log "installing slurm-wlm and munge"
+if ((${#missing[@]})); then
+    [[ ${WVBI_NO_INSTALL:-0} != 1 ]] || die "missing packages: ${missing[*]} (WVBI_NO_INSTALL=1: not installing; apt-get install ${missing[*]})"
+    command -v apt-get >/dev/null || die "missing packages: ${missing[*]}, and no apt-get to install them with; install Slurm (slurmctld, slurmd) and munge by hand"
+    log "will install with apt-get (Debian packages and their dependencies): ${missing[*]}; set WVBI_NO_INSTALL=1 to stop here instead"
     apt-get update -q
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -q "${missing[@]}"
 fi
 
 # --- 2. munge -----------------------------------------------------------------------------------
@@ -253,11 +272,7 @@ if [[ $mode == check ]]; then
 fi
 
 # --- the campaign -------------------------------------------------------------------------------
-[[ -f $campaign ]] || die "no campaign file $campaign"
 campaign=$(cd "$(dirname "$campaign")" && pwd)/$(basename "$campaign")
-bin_dir=${WVBI_BIN_DIR:-target/release}
-bin_dir=$(cd "$bin_dir" 2>/dev/null && pwd) || die "no binary folder ${WVBI_BIN_DIR:-target/release} (cargo build --release --bin wvbi --bin wvbi-worker)"
-[[ -x $bin_dir/wvbi && -x $bin_dir/wvbi-worker ]] || die "$bin_dir lacks wvbi or wvbi-worker (cargo build --release --bin wvbi --bin wvbi-worker)"
 name=$(basename "$campaign" .toml)
 run_dir=${WVBI_RUN_DIR:-$PWD/target/slurm-local/$name}
 mkdir -p "$run_dir"
