@@ -4,5 +4,7 @@
 mod cli;
 
 fn main() {
+    // The local worker of `wvbi run` frees wind records: give them back to the OS (see wvbi_malloc).
+    wvbi_malloc::keep_large_blocks_mapped();
     cli::main();
 }

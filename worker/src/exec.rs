@@ -216,6 +216,11 @@ impl<K: Hash + Eq + Clone, V: ByteSize, E: Clone> OnceCache<K, V, E> {
         lock(&self.lru).keys().cloned().collect()
     }
 
+    /// Bytes the cached values take (evicted ones still in use included).
+    fn used_bytes(&self) -> usize {
+        lock(&self.lru).used_bytes()
+    }
+
     /// The value for `key` if the cache holds it (never builds).
     fn peek(&self, key: &K) -> Option<Arc<V>> {
         lock(&self.lru).get(key)
@@ -250,6 +255,13 @@ impl Executor {
             campaign,
             modal,
         })
+    }
+
+    /// Bytes the record inputs take (wind records and their deck loads, those in use by running
+    /// jobs included): at most 7/8 of the `cache_bytes` given to [`Executor::new`] (the rest bounds the
+    /// road records), unless every held record is in use.
+    pub fn held_input_bytes(&self) -> usize {
+        self.inputs.used_bytes()
     }
 
     /// The wind records (group angle millidegrees, U_3s mm/s, record) the worker holds inputs of.
@@ -385,6 +397,62 @@ impl Executor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn paper_job(c: &Campaign, record: u64) -> WorkJob {
+        let scenario = job::Scenario {
+            beta_deg: 110.0,
+            lane: 4,
+            u3s: 28.16,
+            vehicle: "vehicle1".into(),
+        };
+        let g = WindGroup::of(scenario.beta_deg, &c.spec.wind);
+        let track = c
+            .vehicle("vehicle1")
+            .map_or(0.0, |v| v.model.track_distance);
+        WorkJob {
+            wind_seed: wind_record_seed(c.spec.seed, g.angle_deg, scenario.u3s, record),
+            road_seed: road_record_seed(c.spec.seed, record, track),
+            scenario,
+            record,
+            speed_m_s: 80.0 * 0.447_04,
+        }
+    }
+
+    /// The cache bound holds across records: a worker given room for two and a half records' inputs
+    /// keeps at most two, and results do not depend on what it had to rebuild.
+    #[test]
+    fn record_inputs_stay_within_the_cache_bound() {
+        let src = CampaignSources::embedded_paper();
+        let big = Executor::new(&src, 1 << 34).expect("executor");
+        let first = big.run(&paper_job(&big.campaign, 0)).expect("job");
+        let one = big.held_input_bytes();
+        assert!(one > 1 << 20, "one record's inputs: {one} bytes");
+        let cache_bytes = one * 5 / 2 * 8 / 7;
+        let small = Executor::new(&src, cache_bytes).expect("executor");
+        for record in [0, 1, 2, 3, 0] {
+            let r = small.run(&paper_job(&small.campaign, record)).expect("job");
+            assert!(
+                small.held_input_bytes() <= cache_bytes * 7 / 8,
+                "record {record}: {} bytes held, bound {}",
+                small.held_input_bytes(),
+                cache_bytes * 7 / 8
+            );
+            assert!(small.held_wind_records().len() <= 2);
+            if record == 0 {
+                // Record 0 again after it was evicted: rebuilt, the same result bit for bit.
+                assert_eq!(format!("{r:?}"), format!("{first:?}"));
+            }
+        }
+        assert_eq!(
+            small
+                .held_wind_records()
+                .iter()
+                .map(|k| k.2)
+                .collect::<Vec<_>>(),
+            vec![0, 3],
+            "the two most recent records are held"
+        );
+    }
 
     /// The texts the coordinator receives are those the worker reported before the errors were typed.
     #[test]

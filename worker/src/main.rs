@@ -50,6 +50,8 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    // Freed wind records go back to the OS (see wvbi_malloc).
+    wvbi_malloc::keep_large_blocks_mapped();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("WVBI_LOG")

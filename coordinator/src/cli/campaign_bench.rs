@@ -77,7 +77,13 @@ fn with_records(text: &str, file: &Path, k: u64) -> Result<String> {
 }
 
 /// `wvbi bench campaign`.
-pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> Result<()> {
+pub fn bench_campaign(
+    file: &Path,
+    records: u64,
+    local: super::run::Local,
+    json: bool,
+) -> Result<()> {
+    let threads = local.threads;
     anyhow::ensure!(records >= 1, "--records {records}: allowed 1 or more");
     let (mut src, full) = super::run::load_sources(file)?;
     let full_records = full
@@ -100,7 +106,7 @@ pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> 
         &src,
         &campaign,
         &db,
-        threads,
+        local,
         super::run::Progress::Quiet,
         false,
     )?;
@@ -167,6 +173,7 @@ pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> 
                 "records": k,
                 "full_records": full_records,
                 "threads": threads,
+                "cache_mb": local.cache_mb,
                 "wall_s": wall,
                 "simulations": sims,
                 "simulations_per_s": sims as f64 / wall,
@@ -189,9 +196,10 @@ pub fn bench_campaign(file: &Path, records: u64, threads: usize, json: bool) -> 
         return Ok(());
     }
     outln!(
-        "{}: the first {k} of {full_records} records of every scenario, local worker with {}",
+        "{}: the first {k} of {full_records} records of every scenario, local worker with {} and a {} MiB record cache",
         campaign.spec.name,
-        super::progress::count(threads as u64, "solver thread", "solver threads")
+        super::progress::count(threads as u64, "solver thread", "solver threads"),
+        local.cache_mb
     );
     outln!(
         "  wall {wall:.1} s, {sims} simulations ({:.1}/s), CPU {cpu:.1} s = {cpu_ms:.1} ms per simulation",

@@ -339,6 +339,9 @@ enum BenchCommand {
         /// local worker, in this process, as `wvbi run --workers`.
         #[arg(long)]
         workers: Option<usize>,
+        /// Bound of the local worker's record memory, MiB, as `wvbi run --cache-mb`.
+        #[arg(long, value_name = "MIB", default_value_t = 2048, value_parser = clap::value_parser!(u64).range(64..))]
+        cache_mb: u64,
         /// Print one JSON object instead of the text summary (the figure is stored for `wvbi plan`
         /// either way).
         #[arg(long)]
@@ -586,14 +589,18 @@ fn run(cli: Cli) -> Result<()> {
                     file,
                     records,
                     workers,
+                    cache_mb,
                     json,
                 },
         } => campaign_bench::bench_campaign(
             &file,
             records,
-            workers
-                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-                .max(1),
+            run::Local {
+                threads: workers
+                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                    .max(1),
+                cache_mb,
+            },
             json,
         ),
         Command::Bench {

@@ -26,6 +26,10 @@ pub struct RunArgs {
     /// `wvbi-worker`. Results do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub workers: Option<u64>,
+    /// Bound of the local worker's memory for wind records, their deck loads and road records, MiB
+    /// (records in use by running jobs count; docs/farm.md, "Memory"). Results do not depend on it.
+    #[arg(long, value_name = "MIB", default_value_t = 2048, value_parser = clap::value_parser!(u64).range(64..))]
+    pub cache_mb: u64,
     /// No progress: neither the bar nor the log lines.
     #[arg(long)]
     pub quiet: bool,
@@ -150,19 +154,29 @@ pub fn run(a: RunArgs) -> Result<()> {
         &src,
         &campaign,
         &db,
-        threads,
+        Local {
+            threads,
+            cache_mb: a.cache_mb,
+        },
         Progress::of(a.quiet, a.progress_every),
         a.accept_solver_change,
     )
 }
 
-/// Runs a validated campaign into `db` with a local worker of `threads` solver threads (what `wvbi
-/// run` does after reading its file; `wvbi bench campaign` runs it too).
+/// The local worker of `wvbi run`: solver threads and cache bound, MiB.
+#[derive(Debug, Clone, Copy)]
+pub struct Local {
+    pub threads: usize,
+    pub cache_mb: u64,
+}
+
+/// Runs a validated campaign into `db` with a local worker (what `wvbi run` does after reading its
+/// file; `wvbi bench campaign` runs it too).
 pub fn run_sources(
     src: &CampaignSources,
     campaign: &wvbi_core::Campaign,
     db: &Path,
-    threads: usize,
+    local: Local,
     progress: Progress,
     accept_solver_change: bool,
 ) -> Result<()> {
@@ -190,7 +204,7 @@ pub fn run_sources(
             store.close().await;
             return Ok(());
         }
-        let outcome = drive(&running, token, threads, progress, &plan).await;
+        let outcome = drive(&running, token, local, progress, &plan).await;
         running.stop().await?;
         let (interrupted, elapsed) = outcome?;
         let c = store.state_counts().await?;
@@ -216,7 +230,7 @@ pub fn run_sources(
 async fn drive(
     running: &Running,
     token: String,
-    threads: usize,
+    local: Local,
     progress: Progress,
     plan: &wvbi_core::plan::Plan,
 ) -> Result<(bool, f64)> {
@@ -225,8 +239,8 @@ async fn drive(
         coordinator: format!("http://{}", running.addr),
         token,
         ca_pem: None,
-        threads,
-        cache_mb: 2048,
+        threads: local.threads,
+        cache_mb: local.cache_mb,
         name: "local".into(),
         mode: wvbi_worker::Mode::Solver,
         lease_batch: 0,
