@@ -55,11 +55,31 @@ pub fn samples_for(c: &Campaign, slowest: f64) -> usize {
     ((path_length(c) / slowest + 1.0) / c.spec.wind.dt_s).ceil() as usize + 2
 }
 
-/// The modal model a campaign uses: `solver.modal_model` when given, the bridge file's FE model
-/// otherwise; modes above `solver.mode_cap_hz` (and beyond `solver.max_modes`) dropped. Errors name the
-/// modal file, or the bridge file whose FE model failed.
+/// The modal model a campaign uses: `solver.modal_model` when given (a native JSON file or an
+/// MDyn/ABAQUS modal folder), the bridge file's FE model otherwise; modes above `solver.mode_cap_hz`
+/// (and beyond `solver.max_modes`) dropped. Errors name the modal file (`folder/file` for a folder),
+/// or the bridge file whose FE model failed.
 pub fn campaign_modal_model(c: &Campaign) -> Result<ModalModel, ModalError> {
-    let mut m = match &c.modal_model_text {
+    let mut m = campaign_modal_model_untruncated(c)?;
+    m.truncate(c.spec.solver.mode_cap_hz, c.spec.solver.max_modes);
+    Ok(m)
+}
+
+/// [`campaign_modal_model`] before `solver.mode_cap_hz` and `solver.max_modes` drop modes.
+pub fn campaign_modal_model_untruncated(c: &Campaign) -> Result<ModalModel, ModalError> {
+    if let Some((folder, texts)) = &c.modal_folder {
+        let t = crate::modal::mdyn::MdynTexts {
+            nodes: &texts[0],
+            modal: &texts[1],
+            frequencies: &texts[2],
+            beams: &texts[3],
+            vehicle_beams: &texts[4],
+        };
+        let name = folder.trim_end_matches('/');
+        let short = name.rsplit('/').next().unwrap_or(name);
+        return crate::modal::mdyn::parse(&t, short).map_err(|e| in_folder(name, e));
+    }
+    Ok(match &c.modal_model_text {
         Some((name, text)) => crate::modal::native::from_json(name, text)?,
         None => {
             let spec = c.bridge.spec.structure.clone().unwrap_or_default();
@@ -70,9 +90,32 @@ pub fn campaign_modal_model(c: &Campaign) -> Result<ModalModel, ModalError> {
                 })?
                 .0
         }
-    };
-    m.truncate(c.spec.solver.mode_cap_hz, c.spec.solver.max_modes);
-    Ok(m)
+    })
+}
+
+/// An error of a modal folder's file, named `folder/file`.
+fn in_folder(folder: &str, e: ModalError) -> ModalError {
+    let path = |file: String| format!("{folder}/{file}");
+    match e {
+        ModalError::Line {
+            file,
+            line,
+            message,
+        } => ModalError::Line {
+            file: path(file),
+            line,
+            message,
+        },
+        ModalError::File { file, message } => ModalError::File {
+            file: path(file),
+            message,
+        },
+        ModalError::FileModel { file, source } => ModalError::FileModel {
+            file: path(file),
+            source,
+        },
+        other => other,
+    }
 }
 
 /// The wind model of a case's wind group at a gust level (expensive; share it between records).

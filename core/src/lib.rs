@@ -9,6 +9,7 @@
 //! reliability under skew winds" (the paper); `docs/physics.md` sections are those of the project's
 //! physics notes.
 
+pub mod check;
 pub mod config;
 pub mod error;
 pub mod fft;

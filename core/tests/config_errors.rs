@@ -324,3 +324,63 @@ fn lane_tables_are_derived_by_the_named_assumptions_or_refused_with_the_key() {
          named: 1, 4"
     );
 }
+
+#[test]
+fn an_empty_bridge_key_is_named_with_the_campaign_file() {
+    let e = err_text(campaign("name = \"x\"\nseed = 1\nbridge = \"\"\n"));
+    assert_eq!(
+        e,
+        "bad.toml: key `bridge`: is empty; give the bridge geometry file, a path relative to the \
+         campaign file (e.g. bridge = \"orwell.toml\")"
+    );
+    // From disk too, before any file is read (it used to say `: cannot read`).
+    let dir = std::env::temp_dir().join(format!("wvbi-empty-bridge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("c.toml");
+    std::fs::write(&file, "name = \"x\"\nseed = 1\nbridge = \"\"\n").unwrap();
+    let e = wvbi_core::CampaignSources::load(&file)
+        .expect_err("refused")
+        .to_string();
+    assert_eq!(
+        e,
+        format!(
+            "{}: key `bridge`: is empty; give the bridge geometry file, a path relative to the \
+             campaign file (e.g. bridge = \"orwell.toml\")",
+            file.display()
+        )
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn max_modes_zero_is_refused_with_the_allowed_values() {
+    let e = err_text(campaign(&format!("{HEAD}[solver]\nmax_modes = 0\n")));
+    assert_eq!(
+        e,
+        "bad.toml: key `solver.max_modes`: 0 keeps no mode (the bridge would not move); allowed: 1 \
+         or more (default 400)"
+    );
+}
+
+#[test]
+fn a_vehicle_listed_twice_in_the_matrix_is_named_by_its_index() {
+    let e = err_text(quick_with_matrix_vehicles(
+        "[\"vehicle1\", \"vehicle2\", \"vehicle1\"]",
+    ));
+    assert_eq!(
+        e,
+        "examples/quick.toml: key `matrix.vehicles[2]`: `vehicle1` is listed twice (also \
+         matrix.vehicles[0]); list each vehicle once (allowed: vehicle1, vehicle2)"
+    );
+}
+
+fn quick_with_matrix_vehicles(list: &str) -> Result<Campaign, ConfigError> {
+    let text = include_str!("../../examples/quick.toml").replace(
+        "vehicles = [\"vehicle1\", \"vehicle2\"]",
+        &format!("vehicles = {list}"),
+    );
+    let mut src = wvbi_core::CampaignSources::embedded_paper();
+    src.campaign_name = "examples/quick.toml".into();
+    src.campaign_text = text;
+    src.build()
+}

@@ -267,8 +267,11 @@ pub struct Campaign {
     pub road_coherence_table: Vec<(f64, f64)>,
     pub vehicles: Vec<CampaignVehicle>,
     pub deck_coefficients: crate::loads::DeckCoefficients,
-    /// The text of `solver.modal_model`, when given.
+    /// The text of `solver.modal_model`, when it names a native JSON file.
     pub modal_model_text: Option<(String, String)>,
+    /// The five files of `solver.modal_model`, when it names an MDyn/ABAQUS modal folder: the folder
+    /// as written in the campaign file and the texts in the order of [`crate::modal::mdyn::FILES`].
+    pub modal_folder: Option<(String, Vec<String>)>,
     /// The bridge file's name as the campaign sources give it (for messages).
     pub bridge_file: String,
 }
@@ -282,6 +285,7 @@ impl Campaign {
         if spec.name.trim().is_empty() {
             return Err(ConfigError::invalid(file, "name", "must not be empty"));
         }
+        check_bridge_key(file, &spec)?;
         let bridge = Bridge::parse(&src.bridge_name, &src.bridge_text)?;
         let road_coherence_table = match (spec.road.coherence, &spec.road.coherence_table) {
             (RoadCoherenceModel::Table, Some(t)) => {
@@ -336,6 +340,13 @@ impl Campaign {
         )?;
         check_range(file, "solver.m1", sv.m1, -2.0, 2.0)?;
         check_range(file, "solver.mode_cap_hz", sv.mode_cap_hz, 0.01, 100.0)?;
+        if sv.max_modes == 0 {
+            return Err(ConfigError::invalid(
+                file,
+                "solver.max_modes",
+                "0 keeps no mode (the bridge would not move); allowed: 1 or more (default 400)",
+            ));
+        }
         check_range(file, "solver.tyre_patch_m", sv.tyre_patch_m, 0.0, 2.0)?;
         check_range(
             file,
@@ -348,9 +359,30 @@ impl Campaign {
             Some(t) => crate::loads::DeckCoefficients::parse(t, table(t)?)?,
             None => crate::loads::DeckCoefficients::generic(),
         };
-        let modal_model_text = match &sv.modal_model {
-            Some(t) => Some((t.clone(), table(t)?.to_string())),
-            None => None,
+        let folder_file = |t: &str, f: &str| format!("{}/{f}", t.trim_end_matches('/'));
+        let (modal_model_text, modal_folder) = match &sv.modal_model {
+            Some(t) if t.trim().is_empty() => {
+                return Err(ConfigError::invalid(
+                    file,
+                    "solver.modal_model",
+                    "is empty; give a native .json modal file or an MDyn/ABAQUS modal folder \
+                     (a path relative to the campaign file), or leave the key out",
+                ))
+            }
+            Some(t)
+                if src.tables.iter().all(|(n, _)| n != t) && {
+                    let first = folder_file(t, crate::modal::mdyn::FILES[0]);
+                    src.tables.iter().any(|(n, _)| *n == first)
+                } =>
+            {
+                let texts = crate::modal::mdyn::FILES
+                    .iter()
+                    .map(|f| table(&folder_file(t, f)).map(str::to_string))
+                    .collect::<Result<Vec<_>, _>>()?;
+                (None, Some((t.clone(), texts)))
+            }
+            Some(t) => (Some((t.clone(), table(t)?.to_string())), None),
+            None => (None, None),
         };
         let mut vehicles = Vec::new();
         for (i, v) in spec.vehicles.iter().enumerate() {
@@ -418,6 +450,7 @@ impl Campaign {
             vehicles,
             deck_coefficients,
             modal_model_text,
+            modal_folder,
             bridge_file: src.bridge_name.clone(),
         })
     }
@@ -455,6 +488,19 @@ impl Campaign {
         }
         .build()
     }
+}
+
+/// `bridge` must name a file: an empty value would otherwise be read as the campaign's folder.
+pub(crate) fn check_bridge_key(file: &str, spec: &CampaignSpec) -> Result<(), ConfigError> {
+    if spec.bridge.trim().is_empty() {
+        return Err(ConfigError::invalid(
+            file,
+            "bridge",
+            "is empty; give the bridge geometry file, a path relative to the campaign file \
+             (e.g. bridge = \"orwell.toml\")",
+        ));
+    }
+    Ok(())
 }
 
 fn validate_wind(file: &str, w: &WindSettings) -> Result<(), ConfigError> {
@@ -708,6 +754,17 @@ fn validate_matrix(
     }
     let names: Vec<&str> = vehicles.iter().map(|v| v.name.as_str()).collect();
     for (k, v) in m.vehicles.iter().enumerate() {
+        if let Some(first) = m.vehicles[..k].iter().position(|x| x == v) {
+            return Err(ConfigError::invalid(
+                file,
+                format!("matrix.vehicles[{k}]"),
+                format!(
+                    "`{v}` is listed twice (also matrix.vehicles[{first}]); list each vehicle once \
+                     (allowed: {})",
+                    names.join(", ")
+                ),
+            ));
+        }
         if !names.contains(&v.as_str()) {
             return Err(ConfigError::invalid(
                 file,

@@ -52,13 +52,24 @@ impl CampaignSources {
         let campaign_name = path.display().to_string();
         let campaign_text = read(path)?;
         let spec = CampaignSpec::parse(&campaign_name, &campaign_text)?;
+        campaign::check_bridge_key(&campaign_name, &spec)?;
         let bridge_path = resolve(path, &spec.bridge);
         let bridge_name = bridge_path.display().to_string();
         let bridge_text = read(&bridge_path)?;
         let mut tables = Vec::new();
         let mut files: Vec<&String> = spec.road.coherence_table.iter().collect();
         files.extend(spec.solver.deck_coefficients.iter());
-        files.extend(spec.solver.modal_model.iter());
+        if let Some(m) = &spec.solver.modal_model {
+            if resolve(path, m).is_dir() {
+                // An MDyn/ABAQUS modal folder: its five files, each by `folder/name`.
+                for f in crate::modal::mdyn::FILES {
+                    let name = format!("{}/{f}", m.trim_end_matches('/'));
+                    tables.push((name.clone(), read(&resolve(path, &name))?));
+                }
+            } else {
+                files.push(m);
+            }
+        }
         for v in &spec.vehicles {
             files.push(&v.file);
             files.extend(v.aero_table.iter());

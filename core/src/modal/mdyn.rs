@@ -30,6 +30,9 @@ const FREQUENCIES: &str = "FrequencyInformation.txt";
 const BEAMS: &str = "BeamInformation.txt";
 const VEHICLE_BEAMS: &str = "VehicleBeams.txt";
 
+/// The five files of a modal folder, in the order of [`MdynTexts`]' fields.
+pub const FILES: [&str; 5] = [NODES, MODAL, FREQUENCIES, BEAMS, VEHICLE_BEAMS];
+
 fn line_error(file: &str, line: usize, message: String) -> ModalError {
     ModalError::Line {
         file: file.into(),
