@@ -10,6 +10,7 @@ mod bench_report;
 mod bench_stats;
 mod bridge;
 mod campaign_bench;
+mod check;
 mod db;
 mod inputs;
 mod npy;
@@ -50,6 +51,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Check a campaign before it runs: every file it names parses and fits the others (the modal
+    /// model against the bridge geometry, structure, coefficient tables, wind points). Writes nothing;
+    /// exit status 1 when a problem is found.
+    Check(check::CheckArgs),
     /// What a campaign's matrix amounts to: scenarios, chains, jobs, records and a time estimate.
     Plan {
         /// The campaign file (TOML, e.g. examples/quick.toml).
@@ -483,6 +488,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             stats,
         }),
+        Command::Check(a) => check::check(a),
         Command::Plan { file, cores, json } => plan::plan(&file, cores, json),
         Command::Aero {
             file,

@@ -65,7 +65,8 @@ fn read_cost() -> Option<(PathBuf, MeasuredCost)> {
 
 /// `wvbi plan`: scenarios, chains, jobs, records and a time estimate on `cores` cores.
 pub fn plan(file: &Path, cores: Option<usize>, json: bool) -> Result<()> {
-    let c = super::inputs::load_campaign(file)?;
+    let (src, c) = super::check::load(file)?;
+    super::check::preflight(&src, &c)?;
     let p = wvbi_core::plan::plan(&c);
     if json {
         outln!("{}", serde_json::to_string(&p)?);

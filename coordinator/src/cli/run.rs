@@ -40,10 +40,13 @@ pub struct RunArgs {
     pub accept_solver_change: bool,
 }
 
-/// Reads a campaign and everything it refers to, and validates it (nothing is written on error).
+/// Reads a campaign and everything it refers to, validates it and runs the checks of `wvbi check`
+/// (nothing is written on error: no database is opened before this returns).
 pub fn load_sources(file: &Path) -> Result<(CampaignSources, wvbi_core::Campaign)> {
-    let src = CampaignSources::load(file)?;
-    let c = service::validate(&src).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    // Errors of the files name their file; the campaign's name is added only to the others.
+    let (src, c) = super::check::load(file)?;
+    super::check::preflight(&src, &c)?;
+    service::validate(&src).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
     Ok((src, c))
 }
 
