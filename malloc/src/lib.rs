@@ -8,12 +8,15 @@
 //! trimmed only at their top: on the quick campaign with `--cache-mb 512` the worker's peak resident
 //! set was about 180 MB above its live data (measured in `docs/farm.md`, "Memory").
 //!
-//! [`keep_large_blocks_mapped`] fixes the threshold at its initial 128 KiB (which also switches off the
-//! dynamic adjustment), so large blocks are always returned to the OS when freed. It changes where
-//! memory comes from, never a value, so results are unaffected. On other platforms it does nothing.
+//! [`keep_large_blocks_mapped`] fixes the threshold at 4 MiB (which also switches off the dynamic
+//! adjustment), so records and their synthesis buffers are always returned to the OS when freed while
+//! a job's own buffers (a few hundred KiB) stay on the heaps: at glibc's initial 128 KiB every job
+//! mapped and faulted in fresh pages, which cost about 15 % of the paper campaign's throughput. It
+//! changes where memory comes from, never a value, so results are unaffected. On other platforms it
+//! does nothing.
 
-/// The fixed mmap threshold, bytes (glibc's default initial value).
-pub const MMAP_THRESHOLD: usize = 128 * 1024;
+/// The fixed mmap threshold, bytes.
+pub const MMAP_THRESHOLD: usize = 4 << 20;
 
 /// Sets glibc's mmap threshold to [`MMAP_THRESHOLD`] for this process; returns whether the
 /// allocator accepted it (always `false` where there is nothing to set).
