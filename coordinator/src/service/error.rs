@@ -5,13 +5,35 @@ use wvbi_proto::tonic::Status;
 use super::SolverVersionError;
 use crate::store::StoreError;
 
+impl From<StoreError> for ServiceError {
+    fn from(e: StoreError) -> Self {
+        ServiceError::Store(e)
+    }
+}
+
+/// A store error as the user reads it: a refusal of the campaign or the database as it is, or a
+/// failure of the store.
+fn store_text(e: &StoreError) -> String {
+    match e {
+        StoreError::CampaignChanged { .. }
+        | StoreError::Campaign { .. }
+        | StoreError::Config(_)
+        | StoreError::NoCampaign
+        | StoreError::NoDatabase(_)
+        | StoreError::Locked(_) => e.to_string(),
+        _ => format!("the coordinator's store failed: {e}"),
+    }
+}
+
 /// Why a request or the coordinator's start-up failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ServiceError {
-    /// The store failed; the coordinator must stop (its memory would be ahead of its database).
-    #[error("the coordinator's store failed: {0}")]
-    Store(#[from] StoreError),
+    /// The store failed, or refused the campaign (a changed campaign, another coordinator on the
+    /// database); the coordinator must stop (its memory would be ahead of its database). The store's
+    /// text is the message itself, not a source, so that a printed error chain says it once.
+    #[error("{}", store_text(.0))]
+    Store(StoreError),
     /// The campaign cannot be served.
     #[error("{0}")]
     Campaign(String),
@@ -52,5 +74,29 @@ impl From<ServiceError> for Status {
                 Status::failed_precondition(msg)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod store_text_tests {
+    use super::*;
+
+    /// A refused campaign change reads once, without calling it a store failure; a real store failure
+    /// says so.
+    #[test]
+    fn store_errors_print_once() {
+        let changed = ServiceError::from(StoreError::CampaignChanged {
+            campaign: "c.toml".into(),
+            changes: vec!["matrix.gusts_m_s: 34 removed".into()],
+        });
+        let text = format!("{:#}", anyhow::Error::from(changed));
+        assert_eq!(text.matches("34 removed").count(), 1, "{text}");
+        assert!(text.starts_with("c.toml: the campaign differs"), "{text}");
+        let corrupt = ServiceError::from(StoreError::Corrupt("job 3 twice".into()));
+        let text = format!("{:#}", anyhow::Error::from(corrupt));
+        assert_eq!(
+            text,
+            "the coordinator's store failed: the database is inconsistent: job 3 twice; was it edited by hand?"
+        );
     }
 }
