@@ -2,6 +2,7 @@
 //! share — the synchronous [`scheduler`] core, the [`store`] behind its `CampaignStore` trait (SQLite and
 //! in memory), the gRPC [`service`] shell and the coordinator's bearer [`token`]s.
 
+pub mod credentials;
 pub mod scheduler;
 pub mod service;
 pub mod store;

@@ -45,8 +45,16 @@ fn req<T>(msg: T, token: &str) -> Request<T> {
     r
 }
 
-/// A result whose deck reading (the one the test campaign assesses) is `eta_g`; over the whole
-/// crossing it is 1 higher, as if a gust hit the vehicle in the run-out.
+/// The test campaign's result rules.
+fn rules() -> &'static wvbi_core::result_rules::ResultRules {
+    static RULES: std::sync::OnceLock<wvbi_core::result_rules::ResultRules> =
+        std::sync::OnceLock::new();
+    RULES.get_or_init(|| service::result_rules(&service::validate(&sources()).unwrap()).unwrap())
+}
+
+/// A result that passes the result rules, whose deck reading (the one the test campaign assesses)
+/// is η_G = `eta_g`, governed by side-slip; over the whole crossing it is 1 higher and governed by
+/// yawing, as if a gust hit the vehicle in the run-out.
 fn result(job: &pb::Job, eta_g: f64) -> pb::JobResult {
     let m = |value: f64, x_m: f64| {
         Some(pb::Maximum {
@@ -55,22 +63,23 @@ fn result(job: &pb::Job, eta_g: f64) -> pb::JobResult {
             x_m,
         })
     };
-    let (d, c) = (m(eta_g, 100.0), m(eta_g + 1.0, 1300.0));
+    let (d, c) = (eta_g, eta_g + 1.0);
+    let steps = rules().plausible(4, job.speed_m_s).map_or(0, |p| p.steps);
     pb::JobResult {
         job_id: job.job_id,
         attempt: job.attempt,
-        eta_o: c,
-        eta_s: c,
-        eta_y: c,
-        eta_g: c,
+        eta_o: m(c - 0.2, 1300.0),
+        eta_s: m(c - 0.1, 1300.0),
+        eta_y: m(c, 1300.0),
+        eta_g: m(c, 1300.0),
         governing_mode: 2,
         wall_time_ms: 5,
         solver_version: wvbi_core::SOLVER_VERSION.into(),
-        steps: 10,
-        deck_eta_o: d,
-        deck_eta_s: d,
-        deck_eta_y: d,
-        deck_eta_g: d,
+        steps,
+        deck_eta_o: m(d - 0.2, 100.0),
+        deck_eta_s: m(d, 100.0),
+        deck_eta_y: m(d - 0.1, 100.0),
+        deck_eta_g: m(d, 100.0),
         deck_governing_mode: 1,
     }
 }
@@ -696,4 +705,269 @@ async fn resuming_results_of_another_solver_version_needs_consent_and_writes_not
     let change = p.solver_change.expect("the change to warn of");
     assert_eq!(change.stored.len(), 1);
     assert_eq!(change.stored[0].solver_version, "0.9");
+}
+
+async fn register_as(c: &mut CoordinatorClient<Channel>, instance: &str) -> Result<u64, Code> {
+    c.register(req(
+        pb::RegisterRequest {
+            worker_name: "t".into(),
+            threads: 1,
+            solver_version: wvbi_core::SOLVER_VERSION.into(),
+            instance_id: instance.into(),
+            ..Default::default()
+        },
+        TOKEN,
+    ))
+    .await
+    .map(|r| r.into_inner().worker_id)
+    .map_err(|e| e.code())
+}
+
+async fn heartbeat(c: &mut CoordinatorClient<Channel>, worker: u64, jobs: &[u64]) -> Vec<u64> {
+    c.heartbeat(req(
+        pb::HeartbeatRequest {
+            worker_id: worker,
+            job_ids: jobs.to_vec(),
+        },
+        TOKEN,
+    ))
+    .await
+    .unwrap()
+    .into_inner()
+    .cancelled_job_ids
+}
+
+/// Ids of the jobs stored in `state`.
+async fn stored_jobs(db: &std::path::Path, state: &str) -> Vec<(u64, u32, Option<i64>)> {
+    let reader = SqliteStore::open_existing(db).await.unwrap();
+    let rows: Vec<(i64, i64, Option<i64>)> =
+        sqlx::query_as("SELECT id, attempts, lease_owner FROM jobs WHERE state = ? ORDER BY id")
+            .bind(state)
+            .fetch_all(reader.pool())
+            .await
+            .unwrap();
+    reader.close().await;
+    rows.into_iter()
+        .map(|(id, a, o)| (id as u64, a as u32, o))
+        .collect()
+}
+
+/// A holder of the token can neither adopt jobs it was never leased, nor report results of jobs it does
+/// not hold, nor report results no honest worker sends: each is refused with its code and reason,
+/// counted, and nothing is stored.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_can_adopt_and_report_only_what_it_was_given() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = tmp.path().join("s.sqlite");
+    let (running, store) = start(&db).await;
+    let mut c = CoordinatorClient::connect(format!("http://{}", running.addr))
+        .await
+        .unwrap();
+    let (w1, w2) = (register(&mut c).await, register(&mut c).await);
+    // A heartbeat naming every job id adopts none of them (before: the ready ones were leased to it).
+    let all: Vec<u64> = (1..=6).collect();
+    assert_eq!(heartbeat(&mut c, w2, &all).await, all);
+    assert_eq!(stored_jobs(&db, "leased").await, vec![]);
+    let jobs = lease(&mut c, w1, 10).await;
+    assert_eq!(jobs.len(), 2);
+    assert!(jobs.iter().all(|j| j.attempt == 1), "{jobs:?}");
+    let (a, b) = (&jobs[0], &jobs[1]);
+
+    // A result for a job leased to another worker.
+    let r = report(&mut c, w2, vec![result(a, 0.4)], vec![]).await;
+    assert_eq!(r.rejected_job_ids, vec![a.job_id]);
+    assert_eq!(r.refusals[0].code, Code::FailedPrecondition as u32);
+    assert!(
+        r.refusals[0]
+            .reason
+            .contains(&format!("leased to worker {w1}")),
+        "{:?}",
+        r.refusals
+    );
+    // Results no honest worker sends, each refused with the rule it breaks.
+    let negative = {
+        let mut x = result(b, 0.4);
+        x.deck_eta_s.as_mut().unwrap().value = -0.5;
+        x
+    };
+    let huge = {
+        let mut x = result(b, 0.4);
+        for m in [
+            &mut x.eta_y,
+            &mut x.eta_g,
+            &mut x.deck_eta_s,
+            &mut x.deck_eta_g,
+        ] {
+            m.as_mut().unwrap().value = 1e300;
+        }
+        x
+    };
+    // No maxima at all (stored with NULL η and treated as safe, before).
+    let empty = pb::JobResult {
+        job_id: b.job_id,
+        attempt: b.attempt,
+        solver_version: wvbi_core::SOLVER_VERSION.into(),
+        steps: result(b, 0.4).steps,
+        ..Default::default()
+    };
+    let wrong_steps = pb::JobResult {
+        steps: result(b, 0.4).steps + 1,
+        ..result(b, 0.4)
+    };
+    let outside = {
+        let mut x = result(b, 0.4);
+        x.deck_eta_o.as_mut().unwrap().time_s = 1e6;
+        x
+    };
+    let r = report(
+        &mut c,
+        w1,
+        vec![negative, huge, empty, wrong_steps, outside],
+        vec![],
+    )
+    .await;
+    assert_eq!(r.accepted, 0);
+    assert_eq!(r.rejected_job_ids, vec![b.job_id; 5]);
+    let reasons: Vec<(u32, &str)> = r
+        .refusals
+        .iter()
+        .map(|x| (x.code, x.reason.as_str()))
+        .collect();
+    assert!(reasons
+        .iter()
+        .all(|(code, _)| *code == Code::InvalidArgument as u32));
+    for (got, want) in reasons.iter().zip([
+        "deck η_s = -0.5: must be ≥ 0",
+        "crossing η_y = 1e300: |η| must be at most 1000",
+        "crossing η_o is missing",
+        "a crossing of lane 4 at",
+        "deck η_o at t = 1000000 s: the crossing runs from 0 to",
+    ]) {
+        assert!(got.1.contains(want), "{got:?} should say {want:?}");
+    }
+    // A failure of a job leased to another worker is refused too.
+    let r = report(
+        &mut c,
+        w2,
+        vec![],
+        vec![pb::JobFailure {
+            job_id: b.job_id,
+            attempt: b.attempt,
+            error: "not mine".into(),
+            retryable: false,
+        }],
+    )
+    .await;
+    assert_eq!(r.refusals[0].code, Code::FailedPrecondition as u32);
+    // The honest result of a is accepted; the rung it releases is ready but leased to nobody, and a
+    // result for it is refused.
+    let r = report(&mut c, w1, vec![result(a, 0.4)], vec![]).await;
+    assert_eq!(r.accepted, 1);
+    let ready = stored_jobs(&db, "ready").await;
+    assert_eq!(ready.len(), 1);
+    let unleased = pb::Job {
+        job_id: ready[0].0,
+        attempt: 1,
+        speed_m_s: 30.0 * 0.447_04,
+        ..a.clone()
+    };
+    let r = report(&mut c, w1, vec![result(&unleased, 0.4)], vec![]).await;
+    assert_eq!(r.refusals[0].code, Code::FailedPrecondition as u32);
+    assert!(r.refusals[0].reason.contains("never leased to worker"));
+    {
+        let f = running.shared.lock();
+        let n = |k: &str| f.refusals.get(k).copied().unwrap_or(0);
+        assert_eq!(
+            [
+                n("not_holder"),
+                n("negative"),
+                n("out_of_bound"),
+                n("missing"),
+                n("steps"),
+                n("time"),
+                n("failure_not_holder")
+            ],
+            [2, 1, 1, 1, 1, 1, 1]
+        );
+    }
+    running.stop().await.unwrap();
+    store.close().await;
+    let reader = SqliteStore::open_existing(&db).await.unwrap();
+    let stored: Vec<i64> = sqlx::query_scalar("SELECT job_id FROM results")
+        .fetch_all(reader.pool())
+        .await
+        .unwrap();
+    assert_eq!(
+        stored,
+        vec![a.job_id as i64],
+        "only the honest result is stored"
+    );
+    reader.close().await;
+}
+
+/// A worker presenting the same instance id keeps its worker id across re-registrations and restarts
+/// of the coordinator, and with it the jobs it was running; a lease voided by a restart is not an
+/// attempt; another worker cannot take those jobs by a heartbeat.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_keeps_its_identity_and_its_jobs_across_restarts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = tmp.path().join("s.sqlite");
+    let (mut running, mut store) = start(&db).await;
+    let mut c = CoordinatorClient::connect(format!("http://{}", running.addr))
+        .await
+        .unwrap();
+    let (me, other) = ("worker-instance-0001", "worker-instance-0002");
+    let w1 = register_as(&mut c, me).await.unwrap();
+    assert_eq!(
+        register_as(&mut c, me).await,
+        Ok(w1),
+        "same instance, same id"
+    );
+    let w2 = register_as(&mut c, other).await.unwrap();
+    assert_ne!(w1, w2);
+    for bad in ["short", "has space in it 0123", &"x".repeat(65)] {
+        assert_eq!(register_as(&mut c, bad).await, Err(Code::InvalidArgument));
+    }
+    let jobs = lease(&mut c, w1, 10).await;
+    assert_eq!(jobs.len(), 2);
+    let (a, b) = (&jobs[0], &jobs[1]);
+    // Three restarts of the coordinator while w1 runs both jobs.
+    for _ in 0..3 {
+        running.stop().await.unwrap();
+        store.close().await;
+        (running, store) = start(&db).await;
+        c = CoordinatorClient::connect(format!("http://{}", running.addr))
+            .await
+            .unwrap();
+        assert_eq!(register_as(&mut c, me).await, Ok(w1));
+    }
+    // The voided leases are stored ready, with their holder and without counting an attempt.
+    assert_eq!(
+        stored_jobs(&db, "ready").await,
+        vec![
+            (a.job_id, 0, Some(w1 as i64)),
+            (b.job_id, 0, Some(w1 as i64))
+        ]
+    );
+    // w2 cannot take them by a heartbeat; w1 takes back the one it still runs, under attempt 1.
+    assert_eq!(register_as(&mut c, other).await, Ok(w2));
+    assert_eq!(heartbeat(&mut c, w2, &[a.job_id]).await, vec![a.job_id]);
+    assert_eq!(heartbeat(&mut c, w1, &[a.job_id]).await, Vec::<u64>::new());
+    assert_eq!(
+        stored_jobs(&db, "leased").await,
+        vec![(a.job_id, 1, Some(w1 as i64))]
+    );
+    // The other job goes to w2 as attempt 1: three voided leases did not use up its attempts.
+    let got = lease(&mut c, w2, 10).await;
+    assert_eq!(
+        got.iter()
+            .map(|j| (j.job_id, j.attempt))
+            .collect::<Vec<_>>(),
+        vec![(b.job_id, 1)]
+    );
+    // w1's result of a is accepted; its late result of b too (its lease of b ended without one).
+    let r = report(&mut c, w1, vec![result(a, 0.4), result(b, 0.4)], vec![]).await;
+    assert_eq!((r.accepted, r.rejected_job_ids.len()), (2, 0), "{r:?}");
+    running.stop().await.unwrap();
+    store.close().await;
 }

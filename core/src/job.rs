@@ -271,6 +271,68 @@ impl Forcing for CaseForcing<'_> {
     }
 }
 
+/// Where the crossings of a lane run: the modal model's girder, the direction, and the travel span of the
+/// vehicle's centroid (travel coordinate s, m, 0 at the deck's start: the approach before it, the deck,
+/// the run-out after it; `road.approach_m` and `road.runout_m`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossingSpan {
+    pub girder: usize,
+    pub westbound: bool,
+    /// First and last node x of the girder, m.
+    pub x_first: f64,
+    pub x_last: f64,
+    /// Centroid travel coordinate at t = 0 and where the crossing ends, m.
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+impl CrossingSpan {
+    /// The deck x where travel starts (s = 0): the girder's first node eastbound, its last westbound.
+    pub fn deck_start_x(&self) -> f64 {
+        if self.westbound {
+            self.x_last
+        } else {
+            self.x_first
+        }
+    }
+
+    /// The deck x of travel coordinate `s`.
+    pub fn deck_x(&self, s: f64) -> f64 {
+        if self.westbound {
+            self.x_last - s
+        } else {
+            self.x_first + s
+        }
+    }
+
+    /// The number of states the solver computes for a crossing at `speed_m_s` with time step `dt_s`
+    /// (the result's `steps`).
+    pub fn steps(&self, speed_m_s: f64, dt_s: f64) -> usize {
+        crate::solver::crossing::step_count(self.start_s, self.end_s, speed_m_s, dt_s)
+    }
+}
+
+/// The [`CrossingSpan`] of a lane's crossings in campaign `c` on `modal`.
+pub fn crossing_span(
+    c: &Campaign,
+    modal: &ModalModel,
+    lane: u32,
+) -> Result<CrossingSpan, crate::InputError> {
+    let westbound = c.bridge.lane(lane)?.direction == Direction::Westbound;
+    let girder = lane_girder(c, modal, lane)?;
+    let gx = &modal.girders[girder].x;
+    let (x_first, x_last) = (gx[0], gx[gx.len() - 1]);
+    let r = &c.spec.road;
+    Ok(CrossingSpan {
+        girder,
+        westbound,
+        x_first,
+        x_last,
+        start_s: -r.approach_m,
+        end_s: (x_last - x_first) + r.runout_m,
+    })
+}
+
 /// Runs one job. `history` receives time histories when given; `probes` are deck x positions.
 pub fn simulate(
     c: &Campaign,
@@ -284,7 +346,8 @@ pub fn simulate(
     let sc = &job.scenario;
     let lane = c.bridge.lane(sc.lane)?;
     let veh = c.vehicle(&sc.vehicle)?;
-    let girder = lane_girder(c, modal, sc.lane)?;
+    let span = crossing_span(c, modal, sc.lane)?;
+    let girder = span.girder;
     if !inputs.deck.projects(&girder_modes(modal, girder)) {
         return Err(crate::InputError::OutOfRange {
             what: "lane",
@@ -292,18 +355,13 @@ pub fn simulate(
             allowed: "the lanes whose modes the record's deck loads were projected on (the matrix's lanes at this angle)".into(),
         });
     }
-    let westbound = lane.direction == Direction::Westbound;
-    let gx = &modal.girders[girder].x;
-    let deck_start_x = if westbound { gx[gx.len() - 1] } else { gx[0] };
-    let deck_len = gx[gx.len() - 1] - gx[0];
-    let r = &c.spec.road;
+    let (westbound, deck_start_x, start_s) = (span.westbound, span.deck_start_x(), span.start_s);
     let front = veh
         .model
         .contacts
         .iter()
         .map(|k| k.x_offset)
         .fold(0.0, f64::max);
-    let start_s = -r.approach_m;
     let probes_s: Vec<f64> = probes
         .iter()
         .map(|&x| {
@@ -340,7 +398,7 @@ pub fn simulate(
         vehicle: &veh.model,
         speed: job.speed,
         start_s,
-        end_s: deck_len + r.runout_m,
+        end_s: span.end_s,
         road: Road::Profile {
             profile: road,
             origin_s: start_s,

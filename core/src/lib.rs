@@ -17,6 +17,7 @@ pub mod job;
 pub mod loads;
 pub mod modal;
 pub mod plan;
+pub mod result_rules;
 pub mod road;
 pub mod seeds;
 pub mod solver;

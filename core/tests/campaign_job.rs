@@ -280,3 +280,110 @@ fn deck_loads_of_the_case_modes_match_the_full_projection() {
     let e = job::simulate(&c, &modal, &j, &part, &road, &[], None).unwrap_err();
     assert!(e.to_string().contains("lane: 1 at β = 110°"), "{e}");
 }
+
+/// Results the solver computes pass the coordinator's result rules in both directions, and each rule
+/// refuses the result a dishonest or broken worker would send.
+#[test]
+fn honest_results_pass_the_result_rules_and_each_mutation_is_refused() {
+    use wvbi_core::result_rules::{Reported, ResultRules};
+    use wvbi_core::solver::AccidentMode;
+    let c = campaign();
+    let modal = job::campaign_modal_model(&c).unwrap();
+    let rules = ResultRules::of(&c, &modal);
+    let speed = 40.0 * 0.447_04;
+    let mut honest = Vec::new();
+    for (beta, lane) in [(110.0, 4), (70.0, 1)] {
+        let r = run(&c, beta, lane, 28.16, 40.0, 1, None);
+        let rep = Reported {
+            crossing: r.crossing,
+            deck: r.deck,
+            steps: r.steps as u64,
+        };
+        assert_eq!(rules.check(lane, speed, &rep), Ok(()), "lane {lane}");
+        honest.push((lane, rep));
+    }
+    // The no-op answer passes too.
+    for lane in [1, 4] {
+        let p = rules.plausible(lane, speed).unwrap();
+        assert_eq!(rules.check(lane, speed, &p), Ok(()));
+    }
+    let (lane, good) = honest[0];
+    let refused = |f: &dyn Fn(&mut Reported)| {
+        let mut r = good;
+        f(&mut r);
+        rules.check(lane, speed, &r).map_err(|e| e.reason)
+    };
+    assert_eq!(refused(&|r| r.deck.eta_s = None), Err("missing"));
+    assert_eq!(
+        refused(&|r| r.crossing = wvbi_core::solver::Maxima::NONE),
+        Err("missing")
+    );
+    assert_eq!(
+        refused(&|r| r.crossing.eta_y.as_mut().unwrap().time_s = f64::NAN),
+        Err("not_finite")
+    );
+    assert_eq!(
+        refused(&|r| r.crossing.eta_s.as_mut().unwrap().value = -0.5),
+        Err("negative")
+    );
+    let huge = |r: &mut Reported| {
+        for m in [&mut r.crossing, &mut r.deck] {
+            m.eta_o.as_mut().unwrap().value = 1e300;
+            m.eta_g = m.eta_o;
+            m.governing = Some(AccidentMode::Overturning);
+        }
+    };
+    assert_eq!(refused(&huge), Err("out_of_bound"));
+    assert_eq!(refused(&|r| r.steps += 1), Err("steps"));
+    assert_eq!(refused(&|r| r.steps = 0), Err("steps"));
+    let end_t = (good.steps - 1) as f64 * 0.01;
+    assert_eq!(
+        refused(&|r| r.crossing.eta_o.as_mut().unwrap().time_s = end_t + 0.01),
+        Err("time")
+    );
+    assert_eq!(
+        refused(&|r| r.deck.eta_o.as_mut().unwrap().time_s = -0.01),
+        Err("time")
+    );
+    assert_eq!(
+        refused(&|r| r.deck.eta_o.as_mut().unwrap().x_m = 1287.0 + 51.0),
+        Err("position")
+    );
+    // η_G not the largest, or the mode not the largest's.
+    assert_eq!(
+        refused(&|r| r.crossing.eta_g.as_mut().unwrap().value *= 0.5),
+        Err("governing")
+    );
+    let wrong_mode = match good.deck.governing {
+        Some(AccidentMode::Yawing) => AccidentMode::SideSlip,
+        _ => AccidentMode::Yawing,
+    };
+    assert_eq!(
+        refused(&|r| r.deck.governing = Some(wrong_mode)),
+        Err("governing")
+    );
+    // A deck maximum above the whole crossing's (both readings self-consistent).
+    let deck_above = |r: &mut Reported| {
+        r.deck = r.crossing;
+        let m = r.deck.eta_g.unwrap();
+        for e in [&mut r.deck.eta_o, &mut r.deck.eta_s, &mut r.deck.eta_y] {
+            let e = e.as_mut().unwrap();
+            if e.value == m.value {
+                e.value *= 1.01;
+            }
+        }
+        let g = r.deck.etas()[..3].iter().map(|e| e.unwrap()).fold(
+            None::<wvbi_core::solver::Maximum>,
+            |b, e| match b {
+                Some(b) if b.value >= e.value => Some(b),
+                _ => Some(e),
+            },
+        );
+        r.deck.eta_g = g;
+    };
+    assert_eq!(refused(&deck_above), Err("deck_above_crossing"));
+    assert_eq!(
+        rules.check(9, speed, &good).map_err(|e| e.reason),
+        Err("lane")
+    );
+}

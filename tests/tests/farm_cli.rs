@@ -352,7 +352,9 @@ fn kill9_of_a_worker_and_of_the_coordinator_loses_and_repeats_nothing() {
     );
     let st = status(dir, "farm.sqlite");
     assert_eq!(st["jobs"]["failed"], 0);
-    assert!(st["workers"].as_array().unwrap().len() >= 4, "{st}");
+    // One worker row per worker process: w2 registered again after the coordinator's restart with its
+    // instance id and got its id back.
+    assert_eq!(st["workers"].as_array().unwrap().len(), 3, "{st}");
 }
 
 #[test]

@@ -7,15 +7,16 @@
 //! - so does a refusal (`FAILED_PRECONDITION`, `INVALID_ARGUMENT`), for example of a worker whose solver
 //!   version is not the coordinator's (`worker solver version X, coordinator Y: …`);
 //! - `UNAVAILABLE` and other transport errors are retried with a backoff doubling from 100 ms to 5 s;
-//! - `NOT_FOUND` (the coordinator restarted and does not know the worker) makes it register again; the
-//!   results it is holding are reported under its new id (a result is accepted whoever computed it, as
-//!   long as the job has none yet).
+//! - `NOT_FOUND` (the coordinator restarted and does not know the worker) makes it register again with
+//!   the same instance id, so it gets its worker id back: the results it is holding are reported, and
+//!   the jobs it is running kept by heartbeats, under the id whose leases they were.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::sync::{mpsc, watch};
+use wvbi_core::result_rules::ResultRules;
 use wvbi_core::solver::{AccidentMode, JobResult};
 use wvbi_proto::tonic::metadata::MetadataValue;
 use wvbi_proto::tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
@@ -314,29 +315,51 @@ pub fn to_pb_result(job: &pb::Job, r: &JobResult, wall_ms: u64) -> pb::JobResult
     }
 }
 
-fn noop_result(job: &pb::Job) -> pb::JobResult {
-    let m = Some(pb::Maximum {
-        value: 0.5,
-        time_s: 0.0,
-        x_m: 0.0,
-    });
+/// The result rules of a campaign, for the no-op mode's answers.
+fn noop_rules_of(sources: &wvbi_core::CampaignSources) -> Result<ResultRules, Fatal> {
+    let c = sources.build().map_err(WorkerError::from)?;
+    let modal = wvbi_core::job::campaign_modal_model(&c).map_err(WorkerError::from)?;
+    Ok(ResultRules::of(&c, &modal))
+}
+
+/// The no-op mode's answer to a job: a result that passes the campaign's result rules
+/// ([`ResultRules::plausible`]), so that `wvbi bench farm` measures the coordinator's checks too.
+fn noop_result(job: &pb::Job, rules: Option<&ResultRules>) -> pb::JobResult {
+    let lane = job.scenario.as_ref().map_or(0, |s| s.lane);
+    let r = rules.and_then(|r| r.plausible(lane, job.speed_m_s));
+    let (c, d, steps) = match &r {
+        Some(r) => (r.crossing, r.deck, r.steps),
+        None => (
+            wvbi_core::solver::Maxima::NONE,
+            wvbi_core::solver::Maxima::NONE,
+            0,
+        ),
+    };
     pb::JobResult {
         job_id: job.job_id,
         attempt: job.attempt,
-        eta_o: m,
-        eta_s: m,
-        eta_y: m,
-        eta_g: m,
-        governing_mode: 0,
+        eta_o: pb_max(c.eta_o),
+        eta_s: pb_max(c.eta_s),
+        eta_y: pb_max(c.eta_y),
+        eta_g: pb_max(c.eta_g),
+        governing_mode: pb_mode(c.governing),
         wall_time_ms: 0,
         solver_version: Mode::BenchNoOp.solver_version(),
-        steps: 0,
-        deck_eta_o: m,
-        deck_eta_s: m,
-        deck_eta_y: m,
-        deck_eta_g: m,
-        deck_governing_mode: 0,
+        steps,
+        deck_eta_o: pb_max(d.eta_o),
+        deck_eta_s: pb_max(d.eta_s),
+        deck_eta_y: pb_max(d.eta_y),
+        deck_eta_g: pb_max(d.eta_g),
+        deck_governing_mode: pb_mode(d.governing),
     }
+}
+
+/// A fresh instance id: 128 random bits as 32 hex digits.
+pub fn new_instance_id() -> String {
+    use rand::RngCore;
+    let mut b = [0u8; 16];
+    rand::rng().fill_bytes(&mut b);
+    wvbi_core::config::hex(&b)
 }
 
 /// The host name as the kernel reports it.
@@ -387,6 +410,11 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
     let mut stats = Stats::default();
     let mut failures = 0u32;
     let mut exec: Option<(String, Arc<Executor>)> = None;
+    // The no-op mode's answers: results that pass the campaign's result rules.
+    let mut noop_rules: Option<(String, Arc<ResultRules>)> = None;
+    // This process's identity: the same worker id at every registration, so that after a restart of
+    // the coordinator the leases it is still running stay its own.
+    let instance_id = new_instance_id();
     let queue = Arc::new(Queue {
         jobs: Mutex::new((VecDeque::new(), false)),
         ready: Condvar::new(),
@@ -416,6 +444,7 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                 cache_mb: cfg.cache_mb,
                 solver_version: cfg.mode.solver_version(),
                 cpu_features: cpu_features(),
+                instance_id: instance_id.clone(),
             }))
             .await;
         let reg = match reg {
@@ -460,7 +489,11 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
         };
         let worker_id = reg.worker_id;
         tracing::info!(worker_id, campaign = %reg.campaign_id, "registered");
-        if cfg.mode == Mode::Solver && exec.as_ref().map(|e| &e.0) != Some(&reg.campaign_hash) {
+        let have = match cfg.mode {
+            Mode::Solver => exec.as_ref().map(|e| &e.0),
+            Mode::BenchNoOp => noop_rules.as_ref().map(|e| &e.0),
+        };
+        if have != Some(&reg.campaign_hash) {
             let asset = client
                 .inner
                 .clone()
@@ -483,6 +516,13 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
             let sources = wvbi_core::CampaignSources::from_bundle(&text).map_err(Fatal::Bundle)?;
             if sources.content_hash() != reg.campaign_hash {
                 return Err(Fatal::AssetHash);
+            }
+            if cfg.mode == Mode::BenchNoOp {
+                let rules = tokio::task::spawn_blocking(move || noop_rules_of(&sources))
+                    .await
+                    .map_err(|e| Fatal::Build(e.to_string()))??;
+                noop_rules = Some((reg.campaign_hash.clone(), Arc::new(rules)));
+                continue 'register;
             }
             let cache = (cfg.cache_mb as usize) << 20;
             let e = tokio::task::spawn_blocking(move || Executor::new(&sources, cache))
@@ -569,7 +609,10 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                         for j in r.jobs {
                             in_flight.insert(j.job_id, j.attempt);
                             match cfg.mode {
-                                Mode::BenchNoOp => pending_results.push(noop_result(&j)),
+                                Mode::BenchNoOp => {
+                                    let rules = noop_rules.as_ref().map(|r| r.1.as_ref());
+                                    pending_results.push(noop_result(&j, rules))
+                                }
                                 Mode::Solver => {
                                     let mut q =
                                         queue.jobs.lock().unwrap_or_else(|e| e.into_inner());

@@ -165,6 +165,8 @@ async fn write_ladders(store: &dyn CampaignStore, l: &Loaded) -> Result<(usize, 
             cache_mb: 0,
             solver_version: wvbi_core::SOLVER_VERSION.into(),
             cpu_features: String::new(),
+            instance_id: None,
+            credential: "shared".into(),
         }],
         ..Default::default()
     };

@@ -25,6 +25,7 @@ impl Scheduler {
             self.pop_ready(job);
         }
         self.drop_deadline(job);
+        self.ended.remove(&job);
         self.set(job, JobState::Done { eta_g });
         self.advance_ladder(job.chain);
         if self.adaptive.is_some() && self.critical.contains_key(&job.chain) {

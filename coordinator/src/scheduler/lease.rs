@@ -8,7 +8,7 @@
 use std::collections::HashSet;
 
 use super::order::{pick_order, LeaseView};
-use super::{JobKey, JobState, Lease, Millis, Scheduler};
+use super::{EndedLeases, JobKey, JobState, Lease, Millis, Scheduler};
 
 impl Scheduler {
     /// Leases up to `max` ready jobs to `worker`, in the campaign's lease order (by default those on
@@ -51,6 +51,7 @@ impl Scheduler {
                 },
             );
             self.deadlines.insert((deadline, job));
+            self.not_adoptable(job);
             out.push(Lease {
                 job,
                 attempt,
@@ -60,9 +61,10 @@ impl Scheduler {
         out
     }
 
-    /// Extends the leases a worker still holds, and leases it the jobs it names that are ready (it is
-    /// running them already); returns the new deadline and the jobs of `jobs` it must drop (finished,
-    /// leased to another worker, parked, or never released).
+    /// Extends the leases a worker still holds, and leases it again the jobs it names that are ready and
+    /// whose latest lease was its own and ended by expiry or a restart (it is running them still);
+    /// returns the new deadline and the jobs of `jobs` it must drop (finished, leased to another
+    /// worker, parked, released, never leased to it, or never released by its ladder).
     pub fn heartbeat(
         &mut self,
         worker: u64,
@@ -88,8 +90,11 @@ impl Scheduler {
                     self.changed_jobs.push(*j);
                 }
                 // A ready job the worker is still running (its lease expired, or was voided by a
-                // restart of the coordinator): it adopts it rather than throwing the work away.
-                (None, Some(&JobState::Ready { attempts })) => {
+                // restart of the coordinator): it adopts it rather than throwing the work away. Only
+                // the holder of the job's latest lease may: a job it never held is refused.
+                (None, Some(&JobState::Ready { attempts }))
+                    if self.adoptable(*j) == Some(worker) =>
+                {
                     self.pop_ready(*j);
                     self.set(
                         *j,
@@ -100,6 +105,7 @@ impl Scheduler {
                         },
                     );
                     self.deadlines.insert((deadline, *j));
+                    self.not_adoptable(*j);
                 }
                 _ => cancelled.push(*j),
             }
@@ -118,6 +124,7 @@ impl Scheduler {
             }) = self.job(j)
             {
                 if w == worker {
+                    self.not_adoptable(j);
                     self.drop_deadline(j);
                     self.set(j, JobState::Ready { attempts: attempt });
                     self.push_ready(j);
@@ -137,11 +144,14 @@ impl Scheduler {
             }
             self.deadlines.pop_first();
             if let Some(JobState::Leased {
-                attempt, deadline, ..
+                worker,
+                attempt,
+                deadline,
             }) = self.job(job)
             {
                 if *deadline == d {
-                    let attempt = *attempt;
+                    let (worker, attempt) = (*worker, *attempt);
+                    self.lease_ended(job, worker);
                     self.requeue(job, attempt, "lease expired".into());
                     n += 1;
                 }
@@ -162,10 +172,64 @@ impl Scheduler {
         }
     }
 
-    /// A worker reports a failure; retryable failures return to the queue until `max_attempts`.
-    pub fn fail(&mut self, job: JobKey, attempt: u32, error: String, retryable: bool) {
+    /// Whether `worker` holds the lease of `job` under `attempt` (the failures it reports count only
+    /// then).
+    pub fn holds(&self, job: JobKey, worker: u64, attempt: u32) -> bool {
+        matches!(self.job(job), Some(JobState::Leased { worker: w, attempt: a, .. }) if *w == worker && *a == attempt)
+    }
+
+    /// Whether a result of `job` from `worker` may be taken: from the job's current lease holder, or
+    /// late from a worker whose earlier lease of it ended without a result ([`EndedLeases`]). A job
+    /// with a result takes none (a later report is a duplicate either way).
+    pub fn may_report(&self, job: JobKey, worker: u64) -> bool {
         match self.job(job) {
-            Some(JobState::Leased { attempt: a, .. }) if *a == attempt => {
+            Some(JobState::Leased { worker: w, .. }) if *w == worker => true,
+            _ => self
+                .ended
+                .get(&job)
+                .is_some_and(|e| e.earlier.contains(&worker)),
+        }
+    }
+
+    /// The worker that may adopt `job` by a heartbeat (the holder of its latest lease, which ended by
+    /// expiry or a restart), if any.
+    pub fn adoptable(&self, job: JobKey) -> Option<u64> {
+        self.ended.get(&job).and_then(|e| e.adoptable)
+    }
+
+    /// Who held the ended leases of `job`.
+    pub fn ended_leases(&self, job: JobKey) -> Option<&EndedLeases> {
+        self.ended.get(&job)
+    }
+
+    /// Records that `worker`'s lease of `job` ended without a result (expiry, or a restart of the
+    /// coordinator: [`Scheduler::restore`] and the shell's restore of expired leases).
+    pub fn lease_ended(&mut self, job: JobKey, worker: u64) {
+        let e = self.ended.entry(job).or_default();
+        if !e.earlier.contains(&worker) {
+            e.earlier.push(worker);
+        }
+        e.adoptable = Some(worker);
+    }
+
+    /// The job's latest lease is no longer one its holder may take back (a new lease, a release or a
+    /// failure report).
+    fn not_adoptable(&mut self, job: JobKey) {
+        if let Some(e) = self.ended.get_mut(&job) {
+            e.adoptable = None;
+        }
+    }
+
+    /// A worker reports a failure; retryable failures return to the queue until `max_attempts`. Only
+    /// the lease holder's failure of its attempt counts ([`Scheduler::holds`]).
+    pub fn fail(&mut self, job: JobKey, worker: u64, attempt: u32, error: String, retryable: bool) {
+        match self.job(job) {
+            Some(JobState::Leased {
+                worker: w,
+                attempt: a,
+                ..
+            }) if *a == attempt && *w == worker => {
+                self.not_adoptable(job);
                 let attempts = if retryable {
                     attempt
                 } else {
@@ -248,16 +312,18 @@ mod tests {
     fn failures_retry_or_park() {
         let mut s = Scheduler::new(policy(true), vec![0], vec![1], 1);
         let l = s.lease(1, 0, 1, &none());
-        s.fail(l[0].job, 1, "worker lost its cache".into(), true);
+        s.fail(l[0].job, 1, 1, "worker lost its cache".into(), true);
         let l = s.lease(1, 0, 1, &none());
         assert_eq!(l[0].attempt, 2);
         // A stale failure report (old attempt) is ignored.
-        s.fail(l[0].job, 1, "stale".into(), false);
+        s.fail(l[0].job, 1, 1, "stale".into(), false);
+        // Nor does another worker's failure of the current attempt.
+        s.fail(l[0].job, 2, 2, "not mine".into(), false);
         assert!(matches!(
             s.state(l[0].job),
             Some(JobState::Leased { attempt: 2, .. })
         ));
-        s.fail(l[0].job, 2, "bad input".into(), false);
+        s.fail(l[0].job, 1, 2, "bad input".into(), false);
         assert_eq!(
             s.state(l[0].job),
             Some(&JobState::Failed {
@@ -319,5 +385,74 @@ mod tests {
             }
         );
         assert!(s.lease(9, 1100, 5, &none()).is_empty());
+    }
+
+    #[test]
+    fn only_the_latest_holder_adopts_and_only_holders_report() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 2);
+        let (a, b) = (JobKey { chain: 0, speed: 0 }, JobKey { chain: 0, speed: 1 });
+        // A heartbeat naming ready jobs never leased to the worker adopts nothing.
+        assert_eq!(s.heartbeat(5, 0, &[a, b]).1, vec![a, b]);
+        assert_eq!(s.counts().ready, 2);
+        assert!(!s.may_report(a, 5), "never leased to worker 5");
+        // Worker 7 leases both; its lease of `a` expires, then worker 8 leases `a`.
+        let l = s.lease(7, 0, 2, &none());
+        assert_eq!(l.len(), 2);
+        assert!(s.may_report(a, 7) && !s.may_report(a, 8));
+        assert_eq!(s.heartbeat(7, 900, &[b]).1, vec![]);
+        assert_eq!(s.expire(1000), 1);
+        assert_eq!(s.adoptable(a), Some(7));
+        let l8 = s.lease(8, 1000, 1, &none());
+        assert_eq!((l8[0].job, l8[0].attempt), (a, 2));
+        assert_eq!(s.adoptable(a), None);
+        // 8 is the holder; 7 may still report late (its lease ended without a result), 9 may not.
+        assert!(s.may_report(a, 8) && s.may_report(a, 7) && !s.may_report(a, 9));
+        // 8's lease expires: only 8, the latest holder, may take it back.
+        assert_eq!(s.expire(3000), 2);
+        assert_eq!(s.heartbeat(7, 3000, &[a]).1, vec![a]);
+        assert_eq!(s.heartbeat(8, 3000, &[a]).1, vec![]);
+        assert_eq!(
+            s.state(a),
+            Some(&JobState::Leased {
+                worker: 8,
+                attempt: 3,
+                deadline: 4000
+            })
+        );
+        // A job its worker released cannot be adopted back; a failure report ends adoption too.
+        let lb = s.lease(9, 3000, 1, &none());
+        assert_eq!(lb[0].job, b);
+        assert_eq!(s.release(9, &[b]), 1);
+        assert_eq!(s.heartbeat(9, 3100, &[b]).1, vec![b]);
+        // A result clears the record of ended leases.
+        assert_eq!(s.complete(a, 0.5), ReportOutcome::Accepted);
+        assert_eq!(s.ended_leases(a), None);
+    }
+
+    #[test]
+    fn a_restart_voids_leases_without_counting_an_attempt_and_the_holder_takes_them_back() {
+        let known = [(
+            JobKey { chain: 0, speed: 0 },
+            JobState::Leased {
+                worker: 4,
+                attempt: 3,
+                deadline: 77,
+            },
+        )];
+        let mut s = Scheduler::restore(policy(false), vec![0], 1, &[(0, 0)], known);
+        let k = JobKey { chain: 0, speed: 0 };
+        assert_eq!(s.state(k), Some(&JobState::Ready { attempts: 2 }));
+        assert_eq!(s.adoptable(k), Some(4));
+        assert!(s.may_report(k, 4) && !s.may_report(k, 5));
+        // Its holder takes it back under the same attempt number: attempts never pass max_attempts.
+        assert_eq!(s.heartbeat(4, 10, &[k]).1, vec![]);
+        assert_eq!(
+            s.state(k),
+            Some(&JobState::Leased {
+                worker: 4,
+                attempt: 3,
+                deadline: 1010
+            })
+        );
     }
 }

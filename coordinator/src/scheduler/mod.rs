@@ -58,8 +58,22 @@ pub struct Scheduler {
     changed_chains: Vec<u32>,
     /// Attempts of waiting jobs while [`Scheduler::restore`] walks the ladders.
     restored_attempts: HashMap<JobKey, u32>,
+    /// The workers whose leases of a job ended without a result (expired, or voided by a restart),
+    /// for jobs that have no result yet ([`EndedLeases`]).
+    ended: HashMap<JobKey, EndedLeases>,
     /// The adaptive records design, if the campaign has one (`adaptive.rs`).
     adaptive: Option<adaptive::Adaptive>,
+}
+
+/// Who held a job's ended leases: what decides whether a worker may re-adopt the job (a heartbeat) or
+/// report it late (a result).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct EndedLeases {
+    /// Every worker whose lease of the job ended without a result, oldest first.
+    pub earlier: Vec<u64>,
+    /// The worker whose lease was the job's latest one, when it ended by expiry or by a restart of
+    /// the coordinator (not by a release or a failure report): it may take the job back.
+    pub adoptable: Option<u64>,
 }
 
 impl Scheduler {
@@ -110,6 +124,7 @@ impl Scheduler {
             changed_jobs: Vec::new(),
             changed_chains: Vec::new(),
             restored_attempts: HashMap::new(),
+            ended: HashMap::new(),
             adaptive: plan.map(|p| adaptive::Adaptive::new(p, quota.len())),
         };
         for (sc, q) in quota.into_iter().enumerate() {

@@ -6,10 +6,11 @@ use super::{JobKey, JobState, Policy, Scheduler};
 impl Scheduler {
     /// Rebuilds the state of a campaign from what the store holds: `chains[i]` is (scenario, record) of
     /// chain i, and `known` the jobs that have a result or were parked as failed, with the attempts of
-    /// every other job that was ever leased. Everything else starts waiting, and every ladder is walked
-    /// again, so that a campaign extended with new speeds or records resumes where it stands: leases
-    /// of a previous run are void (their late reports are still accepted), skipped rungs are
-    /// re-derived, and V_c is recomputed.
+    /// every other job that was ever leased (a job leased at the restart as `Leased`, with its holder).
+    /// Everything else starts waiting, and every ladder is walked again, so that a campaign extended
+    /// with new speeds or records resumes where it stands: leases of a previous run are void, without
+    /// counting as an attempt (their holders' late reports are still accepted, and a holder may take
+    /// its job back by a heartbeat), skipped rungs are re-derived, and V_c is recomputed.
     pub fn restore(
         policy: Policy,
         wind_group: Vec<u32>,
@@ -53,10 +54,17 @@ impl Scheduler {
                 touched.push(chains[k.chain as usize]);
                 let st = match st {
                     JobState::Done { .. } | JobState::Failed { .. } => st,
-                    JobState::Ready { attempts }
-                    | JobState::Leased {
-                        attempt: attempts, ..
-                    } => JobState::Ready { attempts },
+                    JobState::Ready { attempts } => JobState::Ready { attempts },
+                    // A lease of the previous run is void. It does not count as an attempt (the job
+                    // did not fail; the coordinator stopped), and its holder may take it back.
+                    JobState::Leased {
+                        worker, attempt, ..
+                    } => {
+                        s.lease_ended(k, worker);
+                        JobState::Ready {
+                            attempts: attempt.saturating_sub(1),
+                        }
+                    }
                     JobState::Waiting | JobState::Skipped => JobState::Waiting,
                 };
                 s.set(k, st);
@@ -75,10 +83,10 @@ impl Scheduler {
             for sp in 0..speeds {
                 let k = JobKey { chain, speed: sp };
                 // Without early stopping every open rung is ready; with it, the walk below releases one.
-                let attempts = match s.job(k) {
-                    Some(JobState::Ready { attempts }) => Some(*attempts),
-                    Some(JobState::Waiting) => Some(0),
-                    _ => None,
+                let (attempts, ready) = match s.job(k) {
+                    Some(JobState::Ready { attempts }) => (Some(*attempts), true),
+                    Some(JobState::Waiting) => (Some(0), false),
+                    _ => (None, false),
                 };
                 if let Some(attempts) = attempts {
                     if held {
@@ -90,10 +98,12 @@ impl Scheduler {
                     } else if !policy.stop_at_first_accident {
                         s.set(k, JobState::Ready { attempts });
                         s.push_ready(k);
-                    } else if attempts > 0 {
+                    } else if attempts > 0 || ready {
                         // Keep the attempt count, but let the ladder decide whether it is released.
                         s.set(k, JobState::Waiting);
-                        s.restored_attempts.insert(k, attempts);
+                        if attempts > 0 {
+                            s.restored_attempts.insert(k, attempts);
+                        }
                     }
                 }
             }
@@ -195,7 +205,10 @@ mod tests {
         assert_eq!(r.critical_speed(c1), Some(CriticalSpeed::Found(None)));
         let l = r.lease(2, 100, 5, &none());
         assert_eq!(l.len(), 1);
-        assert_eq!((l[0].job, l[0].attempt), (JobKey { chain: 0, speed: 2 }, 2));
+        // The lease the restart voided was not an attempt of the job: the next lease is attempt 1
+        // again, and the voided lease's holder may still report it.
+        assert_eq!((l[0].job, l[0].attempt), (JobKey { chain: 0, speed: 2 }, 1));
+        assert!(r.may_report(l[0].job, 1) && r.may_report(l[0].job, 2));
         // Extending the ladder to five rungs re-opens a censored chain.
         let known = vec![
             (JobKey { chain: 0, speed: 0 }, JobState::Done { eta_g: 0.2 }),

@@ -46,6 +46,9 @@ pub enum ServiceError {
     /// A request field out of its allowed range.
     #[error("{0}")]
     InvalidArgument(String),
+    /// The call's credential may not act for the worker it names.
+    #[error("{0}")]
+    PermissionDenied(String),
     /// No asset with that content hash.
     #[error("no asset with hash {0}")]
     NoSuchAsset(String),
@@ -70,6 +73,7 @@ impl From<ServiceError> for Status {
             }
             ServiceError::UnknownWorker(_) | ServiceError::NoSuchAsset(_) => Status::not_found(msg),
             ServiceError::InvalidArgument(_) => Status::invalid_argument(msg),
+            ServiceError::PermissionDenied(_) => Status::permission_denied(msg),
             ServiceError::Campaign(_) | ServiceError::SolverVersion(_) => {
                 Status::failed_precondition(msg)
             }

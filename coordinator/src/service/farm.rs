@@ -16,6 +16,10 @@ use crate::store::{
 #[derive(Debug, Clone)]
 pub struct WorkerInfo {
     pub name: String,
+    /// The instance id it presented at registration, if any (the same instance gets the same id).
+    pub instance_id: Option<String>,
+    /// The credential it registered with: every later call must carry the same.
+    pub credential: String,
     /// The solver version it registered with (every result it reports must carry it).
     pub solver_version: String,
     pub last_seen: Millis,
@@ -43,16 +47,35 @@ pub struct Farm {
     pub assess: AssessWindow,
     /// Results accepted in this run.
     pub accepted: u64,
+    /// Worker id and credential of each instance id seen, in this run or stored.
+    pub instances: HashMap<String, (u64, String)>,
+    /// The rules every reported result must pass (`None` only in tests of the scheduler's shell).
+    pub rules: Option<wvbi_core::result_rules::ResultRules>,
+    /// Refused results and failures in this run, by reason.
+    pub refusals: std::collections::BTreeMap<&'static str, u64>,
 }
 
-/// The scheduler state of a job as the store left it (done, failed, or ready with its attempts).
+/// The scheduler state of a job as the store left it (done, failed, leased to its owner, or ready with
+/// its attempts).
 fn restored_state(
     status: StateKind,
     attempts: u32,
     error: Option<&str>,
     eta: Option<f64>,
+    owner: Option<u64>,
 ) -> JobState {
     match (status, eta) {
+        // The scheduler voids it (`Scheduler::restore`).
+        (StateKind::Leased, _) => match owner {
+            Some(worker) => JobState::Leased {
+                worker,
+                attempt: attempts,
+                deadline: 0,
+            },
+            None => JobState::Ready {
+                attempts: attempts.saturating_sub(1),
+            },
+        },
         (StateKind::Done, Some(e)) => JobState::Done { eta_g: e },
         (StateKind::Done, None) => JobState::Done { eta_g: 0.0 },
         (StateKind::Failed, _) => JobState::Failed {
@@ -97,6 +120,8 @@ impl Farm {
             job_ids[chain as usize * speeds as usize + rung as usize] = i as u32 + 1;
         }
         let mut modes = vec![None; job_ids.len()];
+        // Jobs stored ready whose latest lease ended by expiry: its holder may still take them back.
+        let mut expired_holders = Vec::new();
         let known: Vec<(JobKey, JobState)> = loaded
             .known
             .iter()
@@ -105,13 +130,32 @@ impl Farm {
                 modes[chain as usize * speeds as usize + rung as usize] =
                     k.assessed_governing(assess);
                 let eta = k.assessed_eta_g(assess);
-                let st = restored_state(k.status, k.attempts, k.last_error.as_deref(), eta);
-                Some((JobKey { chain, speed: rung }, st))
+                let st = restored_state(
+                    k.status,
+                    k.attempts,
+                    k.last_error.as_deref(),
+                    eta,
+                    k.lease_owner,
+                );
+                let key = JobKey { chain, speed: rung };
+                if let (StateKind::Ready, Some(o)) = (k.status, k.lease_owner) {
+                    expired_holders.push((key, o));
+                }
+                Some((key, st))
             })
             .collect();
         let adaptive = plan.as_ref().map(|p| p.rule);
-        let sched = Scheduler::restore_adaptive(policy, wind_group, speeds, &chains, known, plan);
+        let mut sched =
+            Scheduler::restore_adaptive(policy, wind_group, speeds, &chains, known, plan);
+        for (k, o) in expired_holders {
+            sched.lease_ended(k, o);
+        }
         let next_worker = loaded.max_worker_id + 1;
+        let instances = loaded
+            .workers
+            .iter()
+            .map(|w| (w.instance_id.clone(), (w.id, w.credential.clone())))
+            .collect();
         let mut farm = Farm {
             sched,
             loaded,
@@ -124,6 +168,9 @@ impl Farm {
             policy,
             assess,
             accepted: 0,
+            instances,
+            rules: None,
+            refusals: Default::default(),
         };
         farm.journal_only_differences();
         farm
@@ -246,7 +293,10 @@ impl Farm {
         for k in jobs {
             let st = self.sched.state(k);
             let (attempts, owner, deadline_ms, error) = match st {
-                Some(JobState::Ready { attempts }) => (Some(*attempts), None, None, None),
+                // The owner of a ready job is the holder that may take it back after a restart.
+                Some(JobState::Ready { attempts }) => {
+                    (Some(*attempts), self.sched.adoptable(k), None, None)
+                }
                 Some(JobState::Leased {
                     worker,
                     attempt,
@@ -322,6 +372,18 @@ impl Farm {
             road_seed: ch.road_seed,
             track_distance_mm: s.track_mm,
         }
+    }
+
+    /// The lane and speed (m/s) of a job, for the result rules.
+    pub fn lane_and_speed(&self, k: JobKey) -> (u32, f64) {
+        let ch = self.loaded.chains[k.chain as usize];
+        let lane = self.loaded.scenarios[ch.scenario as usize].row.lane;
+        (lane, self.loaded.speeds[k.speed as usize].1.m_s)
+    }
+
+    /// Counts a refusal of `reason`.
+    pub fn refused(&mut self, reason: &'static str) {
+        *self.refusals.entry(reason).or_default() += 1;
     }
 
     /// Whether every worker seen within `recent_ms` has been told that the campaign is complete.

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use subtle::ConstantTimeEq;
 use wvbi_core::solver::AssessWindow;
-use wvbi_proto::tonic::{self, Request, Response, Status};
+use wvbi_proto::tonic::{self, Code, Request, Response, Status};
 use wvbi_proto::v1 as pb;
 
 use super::farm::WorkerInfo;
@@ -45,30 +45,135 @@ fn governing(mode: u32) -> Governing {
     }
 }
 
+/// Why one result or failure of a report was refused.
+#[derive(Debug)]
+struct Refused {
+    code: Code,
+    /// A short reason, for counting.
+    reason: &'static str,
+    message: String,
+}
+
+fn invalid(reason: &'static str, message: String) -> Refused {
+    Refused {
+        code: Code::InvalidArgument,
+        reason,
+        message,
+    }
+}
+
+fn precondition(reason: &'static str, message: String) -> Refused {
+    Refused {
+        code: Code::FailedPrecondition,
+        reason,
+        message,
+    }
+}
+
+/// A reported maximum in the solver's terms (the result rules check its numbers).
+fn solver_max(m: &Option<pb::Maximum>) -> Option<wvbi_core::solver::Maximum> {
+    m.map(|m| wvbi_core::solver::Maximum {
+        value: m.value,
+        time_s: m.time_s,
+        x_m: m.x_m,
+    })
+}
+
+/// A reported reading in the solver's terms.
+fn solver_reading(m: [&Option<pb::Maximum>; 4], mode: u32) -> wvbi_core::solver::Maxima {
+    use wvbi_core::solver::AccidentMode;
+    let [o, s, y, g] = m.map(solver_max);
+    wvbi_core::solver::Maxima {
+        eta_o: o,
+        eta_s: s,
+        eta_y: y,
+        eta_g: g,
+        governing: g.map(|_| match mode {
+            0 => AccidentMode::Overturning,
+            1 => AccidentMode::SideSlip,
+            _ => AccidentMode::Yawing,
+        }),
+    }
+}
+
 impl Service {
     /// Accepts or refuses one reported result; accepted ones are added to `w`. A result must carry
-    /// the solver version its worker registered with (which is the coordinator's). The ladder follows
-    /// the reading the campaign assesses (`solver.assess`); a result with a whole-crossing η_G but
-    /// no deck one (from a worker older than the deck reading) is refused.
+    /// the solver version its worker registered with (which is the coordinator's), pass the campaign's
+    /// result rules ([`wvbi_core::result_rules`]), and come from the job's current lease holder or,
+    /// late, from a worker whose earlier lease of it ended without a result. The ladder follows the
+    /// reading the campaign assesses (`solver.assess`). `Ok(false)`: a duplicate.
     fn report_one(
         f: &mut super::Farm,
         worker_id: u64,
         x: &pb::JobResult,
         w: &mut WriteSet,
-    ) -> Result<bool, ()> {
-        let k = f.key(x.job_id).ok_or(())?;
+    ) -> Result<bool, Refused> {
+        let id = x.job_id;
+        let k = f.key(id).ok_or_else(|| {
+            invalid(
+                "unknown_job",
+                format!("job {id} is not a job of this campaign"),
+            )
+        })?;
         let registered = f.workers.get(&worker_id).map(|w| w.solver_version.as_str());
-        if let Err(e) = check_result(x.job_id, &x.solver_version, registered.unwrap_or_default()) {
-            tracing::warn!(worker = worker_id, "result rejected: {e}");
-            return Err(());
+        if let Err(e) = check_result(id, &x.solver_version, registered.unwrap_or_default()) {
+            return Err(invalid("solver_version", e.to_string()));
         }
-        let (eta, governing) = reading([&x.eta_o, &x.eta_s, &x.eta_y, &x.eta_g], x.governing_mode)?;
-        let (deck_eta, deck_governing) = reading(
-            [&x.deck_eta_o, &x.deck_eta_s, &x.deck_eta_y, &x.deck_eta_g],
-            x.deck_governing_mode,
-        )?;
+        for (what, mode) in [
+            ("governing_mode", x.governing_mode),
+            ("deck_governing_mode", x.deck_governing_mode),
+        ] {
+            if mode > 2 {
+                return Err(invalid(
+                    "mode",
+                    format!("job {id}: {what} = {mode}; allowed: 0 (overturning), 1 (side-slip), 2 (yawing)"),
+                ));
+            }
+        }
+        let crossing = [&x.eta_o, &x.eta_s, &x.eta_y, &x.eta_g];
+        let deck = [&x.deck_eta_o, &x.deck_eta_s, &x.deck_eta_y, &x.deck_eta_g];
+        if let Some(rules) = &f.rules {
+            let (lane, speed) = f.lane_and_speed(k);
+            let rep = wvbi_core::result_rules::Reported {
+                crossing: solver_reading(crossing, x.governing_mode),
+                deck: solver_reading(deck, x.deck_governing_mode),
+                steps: x.steps,
+            };
+            rules
+                .check(lane, speed, &rep)
+                .map_err(|e| invalid(e.reason, format!("job {id}: {e}")))?;
+        }
+        let not_finite = || invalid("not_finite", format!("job {id}: a maximum is not finite"));
+        let (eta, governing) = reading(crossing, x.governing_mode).map_err(|()| not_finite())?;
+        let (deck_eta, deck_governing) =
+            reading(deck, x.deck_governing_mode).map_err(|()| not_finite())?;
         if eta[3].is_some() && deck_eta[3].is_none() {
-            return Err(());
+            return Err(invalid(
+                "missing",
+                format!("job {id}: deck η_G is missing (a worker older than the deck reading)"),
+            ));
+        }
+        match f.sched.state(k) {
+            Some(JobState::Done { .. }) => return Ok(false),
+            Some(JobState::Waiting | JobState::Skipped) | None => {
+                return Err(precondition(
+                    "not_released",
+                    format!("job {id} was never released by its ladder: no worker can have run it"),
+                ))
+            }
+            Some(JobState::Leased { worker, .. }) if !f.sched.may_report(k, worker_id) => {
+                return Err(precondition(
+                    "not_holder",
+                    format!("job {id} is leased to worker {worker}, which is not worker {worker_id}, and worker {worker_id} never held it"),
+                ))
+            }
+            _ if !f.sched.may_report(k, worker_id) => {
+                return Err(precondition(
+                    "not_holder",
+                    format!("job {id} was never leased to worker {worker_id}"),
+                ))
+            }
+            _ => {}
         }
         let assessed = match f.assess {
             AssessWindow::Deck => deck_eta[3],
@@ -79,14 +184,12 @@ impl Service {
             AssessWindow::Crossing => governing,
         };
         // The mode is known before the ladder decides, so a V_c decided by this result carries it.
-        if !matches!(f.sched.state(k), Some(JobState::Done { .. })) {
-            f.set_mode(k, assessed_mode);
-        }
+        f.set_mode(k, assessed_mode);
         match f.sched.complete(k, assessed.map_or(0.0, |m| m.value)) {
             ReportOutcome::Accepted => {
                 let ch = f.loaded.chains[k.chain as usize];
                 w.results.push(ResultRow {
-                    job_id: x.job_id,
+                    job_id: id,
                     attempt: x.attempt,
                     eta,
                     governing,
@@ -102,7 +205,10 @@ impl Service {
                 Ok(true)
             }
             ReportOutcome::Duplicate => Ok(false),
-            ReportOutcome::Unknown => Err(()),
+            ReportOutcome::Unknown => Err(precondition(
+                "not_released",
+                format!("job {id} was never released by its ladder"),
+            )),
         }
     }
 }
@@ -127,16 +233,35 @@ impl wvbi_proto::Coordinator for Service {
         &self,
         req: Request<pb::RegisterRequest>,
     ) -> Result<Response<pb::RegisterResponse>, Status> {
+        let cred = credential(&req);
         let r = req.into_inner();
         let s = &self.shared;
         if let Err(e) = check_worker(&r.solver_version, &s.solver_version) {
             tracing::warn!(worker = %r.worker_name, host = %r.hostname, "worker refused: {e}");
             return Err(ServiceError::from(e).into());
         }
+        let instance = instance_id(&r.instance_id)?;
         let (id, lease_s, fut) = {
             let mut f = s.lock();
-            let id = f.next_worker;
-            f.next_worker += 1;
+            let known = instance.as_ref().and_then(|i| f.instances.get(i).cloned());
+            let id = match known {
+                Some((id, c)) if c == cred => id,
+                Some((_, c)) => {
+                    return Err(ServiceError::PermissionDenied(format!(
+                        "instance_id `{}` registered with credential `{c}`, not `{cred}`",
+                        r.instance_id
+                    ))
+                    .into())
+                }
+                None => {
+                    let id = f.next_worker;
+                    f.next_worker += 1;
+                    id
+                }
+            };
+            if let Some(i) = &instance {
+                f.instances.insert(i.clone(), (id, cred.clone()));
+            }
             let name = if r.worker_name.is_empty() {
                 format!("worker-{id}")
             } else {
@@ -146,6 +271,8 @@ impl wvbi_proto::Coordinator for Service {
                 id,
                 WorkerInfo {
                     name: name.clone(),
+                    instance_id: instance.clone(),
+                    credential: cred.clone(),
                     solver_version: r.solver_version.clone(),
                     last_seen: now_ms(),
                     told_complete: false,
@@ -160,6 +287,8 @@ impl wvbi_proto::Coordinator for Service {
                     cache_mb: r.cache_mb,
                     solver_version: r.solver_version,
                     cpu_features: r.cpu_features.join(","),
+                    instance_id: instance,
+                    credential: cred,
                 }],
                 ..Default::default()
             };
@@ -182,11 +311,12 @@ impl wvbi_proto::Coordinator for Service {
         &self,
         req: Request<pb::LeaseRequest>,
     ) -> Result<Response<pb::LeaseResponse>, Status> {
+        let cred = credential(&req);
         let r = req.into_inner();
         let s = &self.shared;
         let (resp, fut) = {
             let mut f = s.lock();
-            Shared::known_worker(&mut f, r.worker_id)?;
+            Shared::known_worker(&mut f, r.worker_id, &cred)?;
             let held: HashSet<(u32, u64)> = r
                 .held_wind_records
                 .iter()
@@ -229,11 +359,12 @@ impl wvbi_proto::Coordinator for Service {
         &self,
         req: Request<pb::HeartbeatRequest>,
     ) -> Result<Response<pb::HeartbeatResponse>, Status> {
+        let cred = credential(&req);
         let r = req.into_inner();
         let s = &self.shared;
         let (resp, fut) = {
             let mut f = s.lock();
-            Shared::known_worker(&mut f, r.worker_id)?;
+            Shared::known_worker(&mut f, r.worker_id, &cred)?;
             let mut keys = Vec::with_capacity(r.job_ids.len());
             let mut cancelled = Vec::new();
             for id in &r.job_ids {
@@ -267,30 +398,66 @@ impl wvbi_proto::Coordinator for Service {
         &self,
         req: Request<pb::ReportRequest>,
     ) -> Result<Response<pb::ReportResponse>, Status> {
+        let cred = credential(&req);
         let r = req.into_inner();
         let s = &self.shared;
         let (resp, fut) = {
             let mut f = s.lock();
-            Shared::known_worker(&mut f, r.worker_id)?;
+            Shared::known_worker(&mut f, r.worker_id, &cred)?;
             let mut w = WriteSet::default();
-            let (mut accepted, mut duplicates, mut rejected) = (0u32, 0u32, Vec::new());
+            let (mut accepted, mut duplicates) = (0u32, 0u32);
+            let mut refused: Vec<(u64, Refused)> = Vec::new();
             for x in &r.results {
                 match Service::report_one(&mut f, r.worker_id, x, &mut w) {
                     Ok(true) => accepted += 1,
                     Ok(false) => duplicates += 1,
-                    Err(()) => rejected.push(x.job_id),
+                    Err(e) => refused.push((x.job_id, e)),
                 }
             }
             for x in &r.failures {
-                let leased_now = |k: JobKey| matches!(f.sched.state(k), Some(JobState::Leased { attempt, .. }) if *attempt == x.attempt);
                 match f.key(x.job_id) {
-                    Some(k) if leased_now(k) => {
-                        f.sched.fail(k, x.attempt, x.error.clone(), x.retryable);
+                    Some(k) if f.sched.holds(k, r.worker_id, x.attempt) => {
+                        f.sched
+                            .fail(k, r.worker_id, x.attempt, x.error.clone(), x.retryable);
                         accepted += 1;
                     }
-                    _ => rejected.push(x.job_id),
+                    Some(_) => refused.push((
+                        x.job_id,
+                        precondition(
+                            "failure_not_holder",
+                            format!(
+                                "job {}: worker {} does not hold its attempt {}",
+                                x.job_id, r.worker_id, x.attempt
+                            ),
+                        ),
+                    )),
+                    None => refused.push((
+                        x.job_id,
+                        invalid(
+                            "unknown_job",
+                            format!("job {} is not a job of this campaign", x.job_id),
+                        ),
+                    )),
                 }
             }
+            for (_, e) in &refused {
+                f.refused(e.reason);
+                tracing::warn!(
+                    worker = r.worker_id,
+                    reason = e.reason,
+                    "refused: {}",
+                    e.message
+                );
+            }
+            let rejected: Vec<u64> = refused.iter().map(|(id, _)| *id).collect();
+            let refusals = refused
+                .into_iter()
+                .map(|(job_id, e)| pb::Refusal {
+                    job_id,
+                    code: e.code as u32,
+                    reason: e.message,
+                })
+                .collect();
             f.accepted += accepted as u64;
             w.seen.push(WorkerSeen {
                 id: r.worker_id,
@@ -301,6 +468,7 @@ impl wvbi_proto::Coordinator for Service {
                 accepted,
                 duplicates,
                 rejected_job_ids: rejected,
+                refusals,
             };
             (resp, s.queue(&mut f, w))
         };
@@ -341,11 +509,12 @@ impl wvbi_proto::Coordinator for Service {
         &self,
         req: Request<pb::ReleaseRequest>,
     ) -> Result<Response<pb::ReleaseResponse>, Status> {
+        let cred = credential(&req);
         let r = req.into_inner();
         let s = &self.shared;
         let (n, fut) = {
             let mut f = s.lock();
-            Shared::known_worker(&mut f, r.worker_id)?;
+            Shared::known_worker(&mut f, r.worker_id, &cred)?;
             let keys: Vec<JobKey> = r.job_ids.iter().filter_map(|id| f.key(*id)).collect();
             let n = f.sched.release(r.worker_id, &keys);
             (n, s.queue(&mut f, WriteSet::default()))
@@ -355,17 +524,85 @@ impl wvbi_proto::Coordinator for Service {
     }
 }
 
-/// Checks the bearer token of every call in constant time.
+/// The name of the credential a call was authenticated with, put in the request's extensions by
+/// [`Auth`].
+#[derive(Debug, Clone)]
+pub struct Credential(pub String);
+
+/// The name of the campaign's shared token as a credential.
+pub const SHARED_CREDENTIAL: &str = crate::credentials::SHARED;
+
+/// The credential of an authenticated call (the shared one when [`Auth`] did not name one, as in
+/// tests that call the service directly).
+fn credential<T>(req: &Request<T>) -> String {
+    req.extensions()
+        .get::<Credential>()
+        .map_or_else(|| SHARED_CREDENTIAL.to_string(), |c| c.0.clone())
+}
+
+/// A registration's instance id: `None` when empty; 16 to 64 characters of `[0-9A-Za-z_-]`.
+fn instance_id(s: &str) -> Result<Option<String>, ServiceError> {
+    if s.is_empty() {
+        return Ok(None);
+    }
+    let ok = (16..=64).contains(&s.len())
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+    if ok {
+        Ok(Some(s.to_string()))
+    } else {
+        Err(ServiceError::InvalidArgument(format!(
+            "instance_id `{}`: expected 16 to 64 characters of 0-9, A-Z, a-z, `-` and `_`",
+            s.chars().take(80).collect::<String>()
+        )))
+    }
+}
+
+/// Checks the bearer token of every call in constant time against the shared token and the named
+/// credentials, and tells the handlers which one it was ([`Credential`]). Clones share the set, so
+/// [`Auth::replace_named`] (SIGHUP) applies to the running server at once.
 #[derive(Clone)]
 pub struct Auth {
-    expected: Arc<Vec<u8>>,
+    /// (credential name, expected `authorization` value).
+    expected: Arc<std::sync::RwLock<Vec<(String, Vec<u8>)>>>,
+}
+
+fn bearer(token: &str) -> Vec<u8> {
+    format!("{}{}", wvbi_proto::BEARER_PREFIX, token).into_bytes()
 }
 
 impl Auth {
+    /// The shared token only (an empty one accepts no call).
     pub fn new(token: &str) -> Self {
-        Auth {
-            expected: Arc::new(format!("{}{}", wvbi_proto::BEARER_PREFIX, token).into_bytes()),
+        Self::with_named(token, &crate::credentials::Credentials::default())
+    }
+
+    /// The shared token (none when empty) and named credentials.
+    pub fn with_named(token: &str, named: &crate::credentials::Credentials) -> Self {
+        let auth = Auth {
+            expected: Default::default(),
+        };
+        let mut v = Vec::new();
+        if !token.is_empty() {
+            v.push((SHARED_CREDENTIAL.to_string(), bearer(token)));
         }
+        *auth.expected.write().unwrap_or_else(|e| e.into_inner()) = v;
+        auth.replace_named(named);
+        auth
+    }
+
+    /// Replaces the named credentials (the shared token stays): a removed name is refused from the
+    /// next call on.
+    pub fn replace_named(&self, named: &crate::credentials::Credentials) {
+        let mut v = self.expected.write().unwrap_or_else(|e| e.into_inner());
+        v.retain(|(n, _)| n == SHARED_CREDENTIAL);
+        v.extend(named.named.iter().map(|(n, t)| (n.clone(), bearer(t))));
+    }
+
+    /// The names of the credentials accepted now.
+    pub fn names(&self) -> Vec<String> {
+        let v = self.expected.read().unwrap_or_else(|e| e.into_inner());
+        v.iter().map(|(n, _)| n.clone()).collect()
     }
 }
 
@@ -376,8 +613,21 @@ impl tonic::service::Interceptor for Auth {
             .get(wvbi_proto::AUTHORIZATION_METADATA_KEY)
             .map(|v| v.as_bytes())
             .unwrap_or(b"");
-        // Length is not secret; the comparison of equal-length values is constant-time.
-        if got.len() == self.expected.len() && bool::from(got.ct_eq(&self.expected)) {
+        // Length is not secret; the comparison of equal-length values is constant-time, and every
+        // credential is compared.
+        let matched = {
+            let v = self.expected.read().unwrap_or_else(|e| e.into_inner());
+            let mut matched = None;
+            for (name, want) in v.iter() {
+                if got.len() == want.len() && bool::from(got.ct_eq(want)) {
+                    matched = Some(name.clone());
+                }
+            }
+            matched
+        };
+        if let Some(name) = matched {
+            let mut req = req;
+            req.extensions_mut().insert(Credential(name));
             Ok(req)
         } else {
             Err(Status::unauthenticated("missing or wrong bearer token"))

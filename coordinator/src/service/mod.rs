@@ -115,12 +115,18 @@ impl Shared {
         self.committed(fut).await
     }
 
-    fn known_worker(f: &mut Farm, id: u64) -> Result<(), Status> {
+    /// The worker a call names must be registered, under the call's credential.
+    fn known_worker(f: &mut Farm, id: u64, credential: &str) -> Result<(), Status> {
         match f.workers.get_mut(&id) {
-            Some(w) => {
+            Some(w) if w.credential == credential => {
                 w.last_seen = now_ms();
                 Ok(())
             }
+            Some(w) => Err(ServiceError::PermissionDenied(format!(
+                "worker {id} registered with credential `{}`, not `{credential}`",
+                w.credential
+            ))
+            .into()),
             None => Err(ServiceError::UnknownWorker(id).into()),
         }
     }
@@ -156,6 +162,8 @@ pub struct Running {
     ticks: tokio::task::JoinHandle<()>,
     statistics: tokio::task::JoinHandle<statistics::StatisticsKeeper>,
     shutdown: watch::Sender<bool>,
+    /// The credentials the server accepts (replace the named ones on SIGHUP).
+    pub auth: Auth,
 }
 
 impl Running {
@@ -228,6 +236,15 @@ pub fn validate(src: &CampaignSources) -> Result<Campaign, ServiceError> {
     Ok(campaign)
 }
 
+/// The rules every reported result of `campaign` must pass (they need the modal model's girders).
+pub fn result_rules(
+    campaign: &Campaign,
+) -> Result<wvbi_core::result_rules::ResultRules, ServiceError> {
+    let modal = wvbi_core::job::campaign_modal_model(campaign)
+        .map_err(|e| ServiceError::Campaign(e.to_string()))?;
+    Ok(wvbi_core::result_rules::ResultRules::of(campaign, &modal))
+}
+
 /// A store ready to serve.
 #[derive(Debug)]
 pub struct Prepared {
@@ -265,6 +282,7 @@ pub struct CoordinatorBuilder {
     loaded: Loaded,
     policy: Policy,
     token: String,
+    named: crate::credentials::Credentials,
     tls: Option<Tls>,
     solver_version: String,
 }
@@ -277,6 +295,7 @@ impl CoordinatorBuilder {
             loaded,
             policy,
             token: String::new(),
+            named: Default::default(),
             tls: None,
             solver_version: wvbi_core::SOLVER_VERSION.to_string(),
         }
@@ -295,6 +314,12 @@ impl CoordinatorBuilder {
         self
     }
 
+    /// Named per-worker credentials accepted beside the shared token (`--tokens-file`).
+    pub fn credentials(mut self, named: crate::credentials::Credentials) -> Self {
+        self.named = named;
+        self
+    }
+
     /// Serve TLS with this certificate and key.
     pub fn tls(mut self, tls: Option<Tls>) -> Self {
         self.tls = tls;
@@ -308,6 +333,7 @@ impl CoordinatorBuilder {
             loaded,
             policy,
             token,
+            named,
             tls,
             solver_version,
         } = self;
@@ -321,6 +347,7 @@ impl CoordinatorBuilder {
         let keeper = statistics::StatisticsKeeper::new(store.clone(), campaign.spec.seed);
         let plan = adaptive_plan(&campaign, &loaded);
         let mut farm = Farm::with_adaptive(loaded, policy, campaign.spec.solver.assess, plan);
+        farm.rules = Some(result_rules(&campaign)?);
         // Persist what the restore changed (void leases of a previous run, re-derived rungs).
         let mut w = WriteSet::default();
         farm.drain(&mut w);
@@ -340,7 +367,8 @@ impl CoordinatorBuilder {
             .local_addr()
             .map_err(|e| transport("listener address", e))?;
         let (shutdown_tx, shutdown_rx) = watch::channel(false);
-        let router = router(&shared, &token, tls).await?;
+        let auth = Auth::with_named(&token, &named);
+        let router = router(&shared, auth.clone(), tls).await?;
         shared
             .handle_requests()
             .await
@@ -355,6 +383,7 @@ impl CoordinatorBuilder {
             ticks,
             statistics,
             shutdown: shutdown_tx,
+            auth,
         })
     }
 }
@@ -372,7 +401,7 @@ fn transport(
 /// The gRPC router: health, reflection and the coordinator behind the token check.
 async fn router(
     shared: &Arc<Shared>,
-    token: &str,
+    auth: Auth,
     tls: Option<Tls>,
 ) -> Result<tonic::transport::server::Router, ServiceError> {
     let svc = Service {
@@ -398,10 +427,7 @@ async fn router(
     Ok(builder
         .add_service(health)
         .add_service(reflection)
-        .add_service(wvbi_proto::CoordinatorServer::with_interceptor(
-            svc,
-            Auth::new(token),
-        )))
+        .add_service(wvbi_proto::CoordinatorServer::with_interceptor(svc, auth)))
 }
 
 /// Lease expiry every 0.5 s, requests from other processes every second.

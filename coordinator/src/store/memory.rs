@@ -134,7 +134,8 @@ impl Tables {
         }
         let mut ids = HashSet::new();
         for wr in &w.workers {
-            if self.workers.contains_key(&wr.id) || !ids.insert(wr.id) {
+            // A stored worker's id again is that worker registering again (its row is updated).
+            if !ids.insert(wr.id) {
                 return Err(StoreError::Corrupt(format!(
                     "worker {} registered twice",
                     wr.id
@@ -146,7 +147,12 @@ impl Tables {
 
     fn apply(&mut self, w: &WriteSet, now: i64) {
         for wr in &w.workers {
-            self.workers.insert(wr.id, (wr.clone(), now, 0));
+            let (registered, results) = self
+                .workers
+                .get(&wr.id)
+                .map_or((now, 0), |(_, at, n)| (*at, *n));
+            self.workers
+                .insert(wr.id, (wr.clone(), registered, results));
         }
         for u in &w.jobs {
             let j = &mut self.jobs[(u.id - 1) as usize];
@@ -313,7 +319,9 @@ impl Tables {
             .iter()
             .enumerate()
             .filter(|(_, j)| {
-                j.attempts > 0 || matches!(j.status, StateKind::Done | StateKind::Failed)
+                j.attempts > 0
+                    || j.owner.is_some()
+                    || matches!(j.status, StateKind::Done | StateKind::Failed)
             })
             .map(|(i, j)| {
                 let id = i as u64 + 1;
@@ -332,6 +340,7 @@ impl Tables {
                         .and_then(|r| r.0.deck_eta[3].map(|m| m.value)),
                     governing: self.results.get(&id).and_then(|r| r.0.governing),
                     deck_governing: self.results.get(&id).and_then(|r| r.0.deck_governing),
+                    lease_owner: j.owner,
                 }
             })
             .collect();
@@ -357,6 +366,17 @@ impl Tables {
                 .collect(),
             known,
             max_worker_id: self.workers.keys().next_back().copied().unwrap_or(0),
+            workers: self
+                .workers
+                .iter()
+                .filter_map(|(id, (r, _, _))| {
+                    Some(super::KnownWorker {
+                        id: *id,
+                        instance_id: r.instance_id.clone()?,
+                        credential: r.credential.clone(),
+                    })
+                })
+                .collect(),
             speeds,
         })
     }

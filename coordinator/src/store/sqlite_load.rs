@@ -121,8 +121,8 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
         }
     }
     let rows = sqlx::query(
-        "SELECT j.id, j.state, j.attempts, j.last_error, r.eta_g, r.deck_eta_g, r.governing, r.deck_governing FROM jobs j \
-         LEFT JOIN results r ON r.job_id = j.id WHERE j.attempts > 0 OR j.state IN ('done', 'failed')",
+        "SELECT j.id, j.state, j.attempts, j.last_error, r.eta_g, r.deck_eta_g, r.governing, r.deck_governing, j.lease_owner FROM jobs j \
+         LEFT JOIN results r ON r.job_id = j.id WHERE j.attempts > 0 OR j.lease_owner IS NOT NULL OR j.state IN ('done', 'failed')",
     )
     .fetch_all(s.pool())
     .await?;
@@ -146,9 +146,22 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
                     .as_deref()
                     .map(Governing::parse)
                     .transpose()?,
+                lease_owner: r.get::<Option<i64>, _>(8).map(|o| o as u64),
             })
         })
         .collect::<Result<Vec<_>, StoreError>>()?;
+    let workers = sqlx::query_as::<_, (i64, String, String)>(
+        "SELECT id, instance_id, credential FROM workers WHERE instance_id IS NOT NULL ORDER BY id",
+    )
+    .fetch_all(s.pool())
+    .await?
+    .into_iter()
+    .map(|(id, instance_id, credential)| KnownWorker {
+        id: id as u64,
+        instance_id,
+        credential,
+    })
+    .collect();
     let max_worker_id: i64 = sqlx::query_scalar("SELECT coalesce(max(id), 0) FROM workers")
         .fetch_one(s.pool())
         .await?;
@@ -164,6 +177,7 @@ pub(super) async fn load(s: &SqliteStore) -> Result<Loaded, StoreError> {
         critical,
         known,
         max_worker_id: max_worker_id as u64,
+        workers,
     })
 }
 

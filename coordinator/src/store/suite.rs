@@ -92,6 +92,8 @@ fn worker(id: u64) -> WorkerRow {
         cache_mb: 512,
         solver_version: "test".into(),
         cpu_features: "avx2".into(),
+        instance_id: Some(format!("instance-of-w{id}")),
+        credential: "shared".into(),
     }
 }
 
@@ -221,7 +223,12 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
     });
     s.commit(w).await.expect("commit");
     // A second result for the same job, and a withdrawn V_c.
+    // The worker registers again (same instance, same id): its row is updated, not duplicated.
     let again = WriteSet {
+        workers: vec![WorkerRow {
+            threads: 8,
+            ..worker(1)
+        }],
         results: vec![result(4, 9.0, 2)],
         critical: vec![CriticalRow {
             chain_id: 3,
@@ -247,6 +254,19 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
         (Some(0.0), Some(Governing::Yawing))
     );
     assert_eq!(l.max_worker_id, 1);
+    assert_eq!(
+        l.workers,
+        [KnownWorker {
+            id: 1,
+            instance_id: "instance-of-w1".into(),
+            credential: "shared".into(),
+        }]
+    );
+    assert_eq!(
+        l.known.iter().find(|k| k.id == 1).map(|k| k.lease_owner),
+        Some(Some(1)),
+        "a leased job's owner is loaded"
+    );
     let known: Vec<_> = l
         .known
         .iter()

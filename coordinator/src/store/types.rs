@@ -75,6 +75,16 @@ pub struct KnownJob {
     /// The governing mode of η_G over the whole crossing, and over the deck.
     pub governing: Option<Governing>,
     pub deck_governing: Option<Governing>,
+    /// The worker of its lease when stored leased, or of its latest ended lease when stored ready.
+    pub lease_owner: Option<u64>,
+}
+
+/// A stored worker that presented an instance id: the coordinator gives that instance its id again.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct KnownWorker {
+    pub id: u64,
+    pub instance_id: String,
+    pub credential: String,
 }
 
 impl KnownJob {
@@ -120,6 +130,8 @@ pub struct Loaded {
     /// Jobs whose state matters for a restart.
     pub known: Vec<KnownJob>,
     pub max_worker_id: u64,
+    /// Workers with an instance id, by id.
+    pub workers: Vec<KnownWorker>,
 }
 
 /// One job's new state.
@@ -258,6 +270,11 @@ pub struct WorkerRow {
     pub cache_mb: u64,
     pub solver_version: String,
     pub cpu_features: String,
+    /// The instance id the worker presented (`None`: it presented none). A row with the id of a stored
+    /// worker is that worker registering again: its row is updated, `registered_ms` kept.
+    pub instance_id: Option<String>,
+    /// The name of the credential it registered with (`shared` for the campaign's shared token).
+    pub credential: String,
 }
 
 /// A worker was seen at `at_ms` and added `results` results.
@@ -558,6 +575,7 @@ mod tests {
             deck_eta_g: Some(0.9),
             governing: Some(Governing::Yawing),
             deck_governing: Some(Governing::Overturning),
+            lease_owner: None,
         };
         assert_eq!(k.assessed_eta_g(AssessWindow::Deck), Some(0.9));
         assert_eq!(k.assessed_eta_g(AssessWindow::Crossing), Some(1.2));

@@ -139,7 +139,7 @@ async fn write_workers(
 ) -> Result<(), StoreError> {
     for chunk in w.workers.chunks(1000) {
         let mut q = QueryBuilder::new(
-            "INSERT INTO workers (id, name, hostname, threads, cache_mb, solver_version, cpu_features, registered_ms, last_seen_ms) ",
+            "INSERT INTO workers (id, name, hostname, threads, cache_mb, solver_version, cpu_features, instance_id, credential, registered_ms, last_seen_ms) ",
         );
         q.push_values(chunk, |mut b, r| {
             b.push_bind(r.id as i64)
@@ -149,9 +149,18 @@ async fn write_workers(
                 .push_bind(r.cache_mb as i64)
                 .push_bind(&r.solver_version)
                 .push_bind(&r.cpu_features)
+                .push_bind(&r.instance_id)
+                .push_bind(&r.credential)
                 .push_bind(now)
                 .push_bind(now);
         });
+        // A worker registering again under its instance's id: its row is updated.
+        q.push(
+            " ON CONFLICT (id) DO UPDATE SET name = excluded.name, hostname = excluded.hostname, \
+             threads = excluded.threads, cache_mb = excluded.cache_mb, \
+             solver_version = excluded.solver_version, cpu_features = excluded.cpu_features, \
+             last_seen_ms = excluded.last_seen_ms",
+        );
         q.build().execute(&mut *conn).await?;
     }
     Ok(())

@@ -72,6 +72,13 @@ pub trait Forcing {
 pub struct NoForcing;
 impl Forcing for NoForcing {}
 
+/// The number of states a crossing from travel coordinate `start_s` to `end_s` (m) at `speed` (m/s)
+/// with time step `dt` (s) has: the state at t = 0 and one per step while the centroid has not passed
+/// `end_s`, i.e. ⌊(end_s − start_s) / (speed·Δt)⌋ + 1.
+pub fn step_count(start_s: f64, end_s: f64, speed: f64, dt: f64) -> usize {
+    ((end_s - start_s) / (speed * dt)).floor().max(0.0) as usize + 1
+}
+
 /// One crossing of one vehicle.
 pub struct Crossing<'a> {
     pub bridge: &'a ModalModel,

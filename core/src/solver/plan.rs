@@ -486,10 +486,7 @@ impl<'a> Plan<'a> {
             })
             .collect();
         let groups = contact_groups(veh, &range);
-        let n_steps = ((c.end_s - c.start_s) / (c.speed * newmark.dt))
-            .floor()
-            .max(0.0) as usize
-            + 1;
+        let n_steps = super::crossing::step_count(c.start_s, c.end_s, c.speed, newmark.dt);
         let mut plan = Plan {
             c,
             nm_all: b.n_modes(),
