@@ -225,8 +225,18 @@ fn modal_against_bridge(c: &Campaign, full: &ModalModel, m: &ModalModel, r: &mut
             m.modes[m.n_modes() - 1].frequency_hz
         ),
     );
-    // Girders and lanes: the modal girder of each lane (named like the bridge file's, else girder 0).
+    girders_and_lanes(c, m, &mf, r);
+}
+
+/// The modal girder of each lane ([`crate::job::lane_girder`]): named like the lane's bridge girder,
+/// else the only one when both files have one girder. A lane without one is an error when the matrix
+/// runs it and a warning otherwise (it cannot be simulated); a matrix lane on a girder no kept mode
+/// moves is an error.
+fn girders_and_lanes(c: &Campaign, m: &ModalModel, mf: &str, r: &mut CheckReport) {
+    let bf = &c.bridge_file;
+    let b = &c.bridge;
     let names: Vec<&str> = m.girders.iter().map(|g| g.name.as_str()).collect();
+    let bridge_names: Vec<&str> = b.spec.girders.iter().map(|g| g.name.as_str()).collect();
     let matrix_lanes: Vec<u32> = c
         .spec
         .matrix
@@ -235,20 +245,25 @@ fn modal_against_bridge(c: &Campaign, full: &ModalModel, m: &ModalModel, r: &mut
         .map(|k| k.lane)
         .collect();
     let mut mapping = Vec::new();
-    let mut fallback = Vec::new();
+    let (mut unmapped_matrix, mut unmapped_other) = (Vec::new(), Vec::new());
     for lane in &b.lanes {
         let bname = &b.spec.girders[lane.girder].name;
-        let g = crate::job::lane_girder(c, m, lane.id).unwrap_or(0);
-        let matched = m.girders[g].name == *bname;
+        let Ok(g) = crate::job::lane_girder(c, m, lane.id) else {
+            mapping.push(format!(
+                "lane {} (girder `{bname}` of {bf}) → no modal girder",
+                lane.id
+            ));
+            if matrix_lanes.contains(&lane.id) {
+                unmapped_matrix.push(lane.id);
+            } else {
+                unmapped_other.push(lane.id);
+            }
+            continue;
+        };
         mapping.push(format!(
-            "lane {} (girder `{bname}` of {bf}) → modal girder `{}`{}",
-            lane.id,
-            m.girders[g].name,
-            if matched { "" } else { " (fallback: girder 0)" }
+            "lane {} (girder `{bname}` of {bf}) → modal girder `{}`",
+            lane.id, m.girders[g].name
         ));
-        if !matched {
-            fallback.push(lane.id);
-        }
         if matrix_lanes.contains(&lane.id) && crate::job::girder_modes(m, g).is_empty() {
             r.push(
                 Severity::Error,
@@ -261,36 +276,71 @@ fn modal_against_bridge(c: &Campaign, full: &ModalModel, m: &ModalModel, r: &mut
             );
         }
     }
-    let bridge_names: Vec<&str> = b.spec.girders.iter().map(|g| g.name.as_str()).collect();
-    if fallback.is_empty() {
-        r.push(Severity::Ok, "girders and lanes", mapping.join("; "));
-    } else if m.girders.len() == 1 && b.spec.girders.len() == 1 {
-        r.push(
-            Severity::Ok,
-            "girders and lanes",
-            format!(
-                "{}; the modal model has one girder (`{}`), the bridge file one (`{}`): the names differ \
-                 but the mapping is the only one possible",
-                mapping.join("; "),
-                names[0],
+    let how = if c.modal_folder.is_some() {
+        match &c.spec.solver.modal_girder {
+            Some(g) => format!(
+                "; the folder's one girder (its vehicle path) is `{g}`, named by solver.modal_girder"
+            ),
+            None => format!(
+                "; the folder's one girder (its vehicle path) is the bridge file's only girder `{}`",
                 bridge_names[0]
             ),
-        );
+        }
+    } else if names.len() == 1 && bridge_names.len() == 1 && names[0] != bridge_names[0] {
+        format!(
+            "; the modal model has one girder (`{}`), the bridge file one (`{}`): the names differ \
+             but the mapping is the only one possible",
+            names[0], bridge_names[0]
+        )
     } else {
+        String::new()
+    };
+    let fix = if c.modal_folder.is_some() {
+        "set solver.modal_girder to the bridge girder the folder models"
+    } else {
+        "name the modal girders like the bridge file's"
+    };
+    let unmapped = |lanes: &[u32]| {
+        format!(
+            "{mf} has girders {} and {bf} has girders {}: no modal girder is named like the bridge \
+             girder of {}. Mapping: {}",
+            quote(&names),
+            quote(&bridge_names),
+            count_lanes(lanes),
+            mapping.join("; ")
+        )
+    };
+    if !unmapped_matrix.is_empty() {
+        r.push(
+            Severity::Error,
+            "girders and lanes",
+            format!(
+                "{}; the matrix runs {} there, so {fix}",
+                unmapped(&unmapped_matrix),
+                if unmapped_matrix.len() == 1 {
+                    "it"
+                } else {
+                    "them"
+                }
+            ),
+        );
+    } else if !unmapped_other.is_empty() {
         r.push(
             Severity::Warning,
             "girders and lanes",
             format!(
-                "{mf} has girders {} and {bf} has girders {}: no modal girder is named like the bridge \
-                 girder of {}, which therefore {} on modal girder 0 (`{}`). Mapping: {}. Name the modal \
-                 girders like the bridge file's if that is not what you mean",
-                quote(&names),
-                quote(&bridge_names),
-                count_lanes(&fallback),
-                if fallback.len() == 1 { "runs" } else { "run" },
-                names[0],
-                mapping.join("; ")
+                "{}; the matrix does not run {}, but `wvbi simulate` would refuse {}; {fix} if they \
+                 are meant to run",
+                unmapped(&unmapped_other),
+                if unmapped_other.len() == 1 { "it" } else { "them" },
+                if unmapped_other.len() == 1 { "it" } else { "them" }
             ),
+        );
+    } else {
+        r.push(
+            Severity::Ok,
+            "girders and lanes",
+            format!("{}{how}", mapping.join("; ")),
         );
     }
 }

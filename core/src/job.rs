@@ -77,7 +77,11 @@ pub fn campaign_modal_model_untruncated(c: &Campaign) -> Result<ModalModel, Moda
         };
         let name = folder.trim_end_matches('/');
         let short = name.rsplit('/').next().unwrap_or(name);
-        return crate::modal::mdyn::parse(&t, short).map_err(|e| in_folder(name, e));
+        let mut m = crate::modal::mdyn::parse(&t, short).map_err(|e| in_folder(name, e))?;
+        // The folder's one girder (its vehicle path) is the bridge girder it models: the bridge
+        // file's only girder, or `solver.modal_girder`.
+        m.girders[0].name = c.modal_folder_girder().to_string();
+        return Ok(m);
     }
     Ok(match &c.modal_model_text {
         Some((name, text)) => crate::modal::native::from_json(name, text)?,
@@ -169,8 +173,11 @@ pub fn record_inputs(
     inputs_from_wind(c, model, modal, wind, beta_deg, samples, seed, &all)
 }
 
-/// The modal model's girder a lane's crossings run on: the girder named as the bridge file's girder
-/// of the lane, else girder 0 (a modal model of one girder, e.g. a simply supported beam).
+/// The modal model's girder a lane's crossings run on: the girder named like the bridge file's girder
+/// of the lane; when no girder has that name, the only one if the modal model and the bridge file each
+/// have one girder (e.g. a simply supported beam). Otherwise the lane has no modal girder: an error
+/// naming the lane, its girder and the modal girders (an MDyn/ABAQUS folder's one girder is named
+/// after the bridge girder it models, see [`Campaign::modal_folder_girder`]).
 pub fn lane_girder(
     c: &Campaign,
     modal: &ModalModel,
@@ -178,11 +185,28 @@ pub fn lane_girder(
 ) -> Result<usize, crate::InputError> {
     let lane = c.bridge.lane(lane)?;
     let gname = &c.bridge.spec.girders[lane.girder].name;
-    Ok(modal
-        .girders
-        .iter()
-        .position(|g| &g.name == gname)
-        .unwrap_or(0))
+    if let Some(g) = modal.girders.iter().position(|g| &g.name == gname) {
+        return Ok(g);
+    }
+    if modal.girders.len() == 1 && c.bridge.spec.girders.len() == 1 {
+        return Ok(0);
+    }
+    Err(crate::InputError::OutOfRange {
+        what: "lane",
+        value: format!(
+            "{} (on girder `{gname}` of {}, which no modal girder is named like)",
+            lane.id, c.bridge_file
+        ),
+        allowed: format!(
+            "lanes on the modal girders {}",
+            modal
+                .girders
+                .iter()
+                .map(|g| format!("`{}`", g.name))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    })
 }
 
 /// The modes a crossing on girder g integrates: those with any shape component on it.

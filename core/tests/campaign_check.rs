@@ -124,26 +124,168 @@ fn modal_girder_names_that_do_not_match_are_reported_with_the_mapping() {
     assert_eq!(f.severity, Severity::Ok);
     assert_eq!(
         f.message,
-        "lane 1 (girder `deck` of own.toml) → modal girder `beam` (fallback: girder 0); the modal \
-         model has one girder (`beam`), the bridge file one (`deck`): the names differ but the \
-         mapping is the only one possible"
+        "lane 1 (girder `deck` of own.toml) → modal girder `beam`; the modal model has one girder \
+         (`beam`), the bridge file one (`deck`): the names differ but the mapping is the only one \
+         possible"
     );
-    // Two bridge girders on a one-girder modal model: a warning with the mapping.
-    let r = report(&sources(
-        bridge(60.0, &[("south", -5.0), ("north", 5.0)]),
-        60.0,
-        "",
-    ));
+    // Two bridge girders on a one-girder modal model: no mapping. Lane 1 is not in a matrix here, so a
+    // warning (it cannot be simulated) ...
+    let two = bridge(60.0, &[("south", -5.0), ("north", 5.0)]);
+    let unmapped = "modal file modes.json has girders `beam` and own.toml has girders `south`, \
+                    `north`: no modal girder is named like the bridge girder of lane 1. Mapping: lane \
+                    1 (girder `south` of own.toml) → no modal girder";
+    let r = report(&sources(two.clone(), 60.0, ""));
     assert_eq!(
         messages(&r, Severity::Warning),
-        vec![
-            "modal file modes.json has girders `beam` and own.toml has girders `south`, `north`: no \
-             modal girder is named like the bridge girder of lane 1, which therefore runs on modal \
-             girder 0 (`beam`). Mapping: lane 1 (girder `south` of own.toml) → modal girder `beam` \
-             (fallback: girder 0). Name the modal girders like the bridge file's if that is not what \
-             you mean"
-                .to_string()
-        ]
+        vec![format!(
+            "{unmapped}; the matrix does not run it, but `wvbi simulate` would refuse it; name the \
+             modal girders like the bridge file's if they are meant to run"
+        )]
+    );
+    // ... and an error when the matrix runs it; the job itself refuses the lane too.
+    let src = sources(
+        two,
+        60.0,
+        &format!("[[vehicles]]\nname = \"v\"\nfile = \"v.toml\"\n{MATRIX}"),
+    );
+    let src = with_vehicle(src);
+    let c = src.build().unwrap();
+    assert_eq!(
+        check(&src, &c).error_text().unwrap(),
+        format!(
+            "{unmapped}; the matrix runs it there, so name the modal girders like the bridge file's"
+        )
+    );
+    let modal = wvbi_core::job::campaign_modal_model(&c).unwrap();
+    assert_eq!(
+        wvbi_core::job::lane_girder(&c, &modal, 1)
+            .unwrap_err()
+            .to_string(),
+        "lane: 1 (on girder `south` of own.toml, which no modal girder is named like) is not \
+         allowed; allowed: lanes on the modal girders `beam`"
+    );
+}
+
+/// A one-lane matrix on lane 1 for the vehicle `v`.
+const MATRIX: &str = "[matrix]\ncases = [ { lane = 1, beta_deg = [90] } ]\ngusts_m_s = [30.0]\n\
+                      vehicles = [\"v\"]\nspeeds = { from = 20, to = 40, step = 20, unit = \"mph\" }\n\
+                      records = 1\n";
+
+/// The sources with vehicle 1 of the paper as `v.toml`.
+fn with_vehicle(mut src: CampaignSources) -> CampaignSources {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
+    let text = std::fs::read_to_string(root.join("vehicles/vehicle1.toml")).unwrap();
+    src.tables.push(("v.toml".into(), text));
+    src
+}
+
+/// The own-bridge example (an MDyn/ABAQUS folder on a one-girder bridge file), with `edit` applied
+/// to its bridge file's text and `extra` added to its `[solver]` section.
+fn own_bridge(edit: impl Fn(String) -> String, extra: &str) -> CampaignSources {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples/own-bridge/campaign.toml");
+    let mut src = CampaignSources::load(&path).unwrap();
+    src.campaign_name = "examples/own-bridge/campaign.toml".into();
+    src.bridge_name = "examples/own-bridge/bridge.toml".into();
+    src.bridge_text = edit(src.bridge_text);
+    src.campaign_text = src
+        .campaign_text
+        .replace("[solver]\n", &format!("[solver]\n{extra}"));
+    src
+}
+
+/// A second girder `north` in the own-bridge file, lane 2 moved onto it.
+fn two_girders(b: String) -> String {
+    b.replace(
+        "[[lanes]]\nid = 1",
+        "[[girders]]\nname = \"north\"\ny_m = 8.0\nwidth_m = 10.0\n\n[[lanes]]\nid = 1",
+    )
+    .replace("id = 2\ngirder = \"deck\"", "id = 2\ngirder = \"north\"")
+}
+
+#[test]
+fn an_mdyn_folder_is_the_girder_of_a_one_girder_bridge_file() {
+    let src = own_bridge(|b| b, "");
+    let c = src.build().unwrap();
+    assert_eq!(c.modal_folder_girder(), "deck");
+    let modal = wvbi_core::job::campaign_modal_model(&c).unwrap();
+    assert_eq!(modal.girders.len(), 1);
+    assert_eq!(modal.girders[0].name, "deck");
+    let r = check(&src, &c);
+    assert_eq!(r.of(Severity::Warning).count(), 0, "{:?}", r.findings);
+    let f = r
+        .findings
+        .iter()
+        .find(|f| f.item == "girders and lanes")
+        .unwrap();
+    assert_eq!(
+        (f.severity, f.message.as_str()),
+        (
+            Severity::Ok,
+            "lane 1 (girder `deck` of examples/own-bridge/bridge.toml) → modal girder `deck`; lane 2 \
+             (girder `deck` of examples/own-bridge/bridge.toml) → modal girder `deck`; the folder's \
+             one girder (its vehicle path) is the bridge file's only girder `deck`"
+        )
+    );
+}
+
+#[test]
+fn an_mdyn_folder_on_several_girders_needs_solver_modal_girder() {
+    let bf = "examples/own-bridge/bridge.toml";
+    let cf = "examples/own-bridge/campaign.toml";
+    let e = own_bridge(two_girders, "").build().unwrap_err().to_string();
+    assert_eq!(
+        e,
+        format!(
+            "{cf}: key `solver.modal_girder`: is needed: the MDyn/ABAQUS modal folder modes models one \
+             girder (its vehicle path) and the bridge file {bf} has 2 girders; name the one it models \
+             (allowed: `deck`, `north`)"
+        )
+    );
+    let e = own_bridge(two_girders, "modal_girder = \"west\"\n")
+        .build()
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        format!(
+            "{cf}: key `solver.modal_girder`: `west` is not a girder of the bridge file {bf}; \
+             allowed: `deck`, `north`"
+        )
+    );
+    // Named: the folder is girder `north`, which carries lane 2 of the matrix; lane 1 (on `deck`,
+    // not in the matrix) has no modal girder: a warning.
+    let src = own_bridge(two_girders, "modal_girder = \"north\"\n");
+    let c = src.build().unwrap();
+    let modal = wvbi_core::job::campaign_modal_model(&c).unwrap();
+    assert_eq!(modal.girders[0].name, "north");
+    assert_eq!(wvbi_core::job::lane_girder(&c, &modal, 2).unwrap(), 0);
+    let r = check(&src, &c);
+    assert!(r.error_text().is_none(), "{:?}", r.findings);
+    let w = messages(&r, Severity::Warning);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].ends_with(
+            "lane 2 (girder `north` of examples/own-bridge/bridge.toml) → modal girder `north`; the \
+             matrix does not run it, but `wvbi simulate` would refuse it; set solver.modal_girder to \
+             the bridge girder the folder models if they are meant to run"
+        ),
+        "{w:?}"
+    );
+    // A native modal file with solver.modal_girder: refused (the file names its girders).
+    let e = sources(
+        bridge(60.0, &[("beam", 0.0)]),
+        60.0,
+        "modal_girder = \"beam\"\n",
+    )
+    .build()
+    .unwrap_err()
+    .to_string();
+    assert_eq!(
+        e,
+        "own-campaign.toml: key `solver.modal_girder`: is only for an MDyn/ABAQUS modal folder as \
+         solver.modal_model; a native modal file and the bridge file's FE model name their girders \
+         themselves (leave the key out)"
     );
 }
 

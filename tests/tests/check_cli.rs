@@ -121,7 +121,7 @@ fn a_modal_model_shorter_than_the_bridge_is_refused_before_a_database_exists() {
         .replace("bridge = \"bridge.toml\"", "bridge = \"bridge60.toml\"");
     std::fs::write(own.join("long.toml"), campaign).unwrap();
     let before = listing(&own);
-    let msg = "modal folder modes: girder `path` runs from x = 0 to 40 m (40 m long), but the deck \
+    let msg = "modal folder modes: girder `deck` runs from x = 0 to 40 m (40 m long), but the deck \
                of the bridge file bridge60.toml is 60 m long (deck.spans_m = [60]); the modal girders \
                must run from x = 0 to 60 m";
     let o = run_in(&own, &["check", "long.toml"]);

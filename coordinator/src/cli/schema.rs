@@ -49,7 +49,13 @@ const OPTIONAL: &[(&str, &str, &str, &str)] = &[
         "solver",
         "modal_model",
         "string",
-        "A native modal file (`wvbi bridge build` output) instead of the bridge file's FE model.",
+        "A native modal file (`wvbi bridge build` output) or an MDyn/ABAQUS modal folder instead of the bridge file's FE model, relative to the campaign file.",
+    ),
+    (
+        "solver",
+        "modal_girder",
+        "string",
+        "The bridge girder an MDyn/ABAQUS modal folder's one girder models (only with a folder; needed when the bridge file has several girders).",
     ),
 ];
 

@@ -384,6 +384,7 @@ impl Campaign {
             Some(t) => (Some((t.clone(), table(t)?.to_string())), None),
             None => (None, None),
         };
+        check_modal_girder(file, &src.bridge_name, sv, &bridge, modal_folder.is_some())?;
         let mut vehicles = Vec::new();
         for (i, v) in spec.vehicles.iter().enumerate() {
             if vehicles.iter().any(|x: &CampaignVehicle| x.name == v.name) {
@@ -487,6 +488,67 @@ impl Campaign {
             tables: Vec::new(),
         }
         .build()
+    }
+}
+
+impl Campaign {
+    /// The name of the one girder of an MDyn/ABAQUS modal folder: `solver.modal_girder`, else the bridge
+    /// file's only girder (the campaign checks that one of them is given when the folder is used).
+    pub fn modal_folder_girder(&self) -> &str {
+        self.spec
+            .solver
+            .modal_girder
+            .as_deref()
+            .unwrap_or(&self.bridge.spec.girders[0].name)
+    }
+}
+
+/// `solver.modal_girder`: the bridge girder an MDyn/ABAQUS folder's one girder models. Only with a
+/// folder; required when the bridge file has several girders; one of the bridge file's girders.
+fn check_modal_girder(
+    file: &str,
+    bridge_file: &str,
+    sv: &super::solver::SolverSection,
+    bridge: &Bridge,
+    folder: bool,
+) -> Result<(), ConfigError> {
+    let names: Vec<String> = bridge
+        .spec
+        .girders
+        .iter()
+        .map(|g| format!("`{}`", g.name))
+        .collect();
+    let key = "solver.modal_girder";
+    match (&sv.modal_girder, folder) {
+        (Some(_), false) => Err(ConfigError::invalid(
+            file,
+            key,
+            "is only for an MDyn/ABAQUS modal folder as solver.modal_model; a native modal file \
+             and the bridge file's FE model name their girders themselves (leave the key out)",
+        )),
+        (Some(g), true) if !bridge.spec.girders.iter().any(|b| b.name == *g) => {
+            Err(ConfigError::invalid(
+                file,
+                key,
+                format!(
+                    "`{g}` is not a girder of the bridge file {bridge_file}; allowed: {}",
+                    names.join(", ")
+                ),
+            ))
+        }
+        (None, true) if bridge.spec.girders.len() > 1 => Err(ConfigError::invalid(
+            file,
+            key,
+            format!(
+                "is needed: the MDyn/ABAQUS modal folder {} models one girder (its vehicle path) \
+                 and the bridge file {bridge_file} has {} girders; name the one it models \
+                 (allowed: {})",
+                sv.modal_model.as_deref().unwrap_or_default(),
+                names.len(),
+                names.join(", ")
+            ),
+        )),
+        _ => Ok(()),
     }
 }
 

@@ -30,8 +30,13 @@ pub struct SolverSection {
     pub m1: f64,
     /// Deck coefficient CSV (alpha_deg, C_D, C_L, C_M); default: the shipped generic box-girder set.
     pub deck_coefficients: Option<String>,
-    /// A native modal file (`wvbi bridge build` output) to use instead of the bridge file's FE model.
+    /// A native modal file (`wvbi bridge build` output) or an MDyn/ABAQUS modal folder to use instead
+    /// of the bridge file's FE model.
     pub modal_model: Option<String>,
+    /// The bridge file's girder that the one girder (vehicle path) of an MDyn/ABAQUS modal folder
+    /// models; the folder's girder takes its name. Needed only when the bridge file has more than one
+    /// girder (with one, that girder is meant); only allowed with a modal folder.
+    pub modal_girder: Option<String>,
     /// Modes above this frequency are dropped, Hz (paper: 5).
     pub mode_cap_hz: f64,
     /// At most this many modes (lowest first).
@@ -63,6 +68,7 @@ impl Default for SolverSection {
             m1: 0.5,
             deck_coefficients: None,
             modal_model: None,
+            modal_girder: None,
             mode_cap_hz: 5.0,
             max_modes: 400,
             tyre_patch_m: 0.25,

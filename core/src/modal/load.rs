@@ -1,7 +1,7 @@
 //! Reading a modal model from any supported source, chosen by what the path is: a modal folder (the
 //! MDyn/ABAQUS text files), a native `.json` file, or a TOML file — a `[simply_supported]` beam, or a
-//! bridge geometry file whose deck is built by the project's FE model (`fe.rs`). Formats: `docs/formats.md`
-//! once written; today `docs/solver.md`.
+//! bridge geometry file whose deck is built by the project's FE model (`fe.rs`). Formats: `docs/formats.md`,
+//! "Modal models".
 
 use std::path::Path;
 
@@ -48,7 +48,8 @@ fn read(path: &Path) -> Result<String, LoadError> {
     })
 }
 
-/// Reads an MDyn/ABAQUS modal folder; its girder is named after the folder.
+/// Reads an MDyn/ABAQUS modal folder: the model is named after the folder, its one girder `path` (no
+/// bridge file here to name it after; a campaign names it, see [`crate::Campaign::modal_folder_girder`]).
 fn folder(path: &Path) -> Result<ModalModel, LoadError> {
     let file = |name: &str| read(&path.join(name));
     let (nodes, modal, freqs, beams, vb) = (

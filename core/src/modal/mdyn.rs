@@ -9,7 +9,10 @@
 //! - `VehicleBeams.txt`: the elements the vehicle path travels on (first column; a second column, the
 //!   distance from the shear centre to the road surface, is read and kept).
 //!
-//! The travelled elements become one girder whose nodes are ordered by X (the deck must run along X).
+//! The travelled elements become one girder whose nodes are ordered by X (the deck must run along X),
+//! named `path`. In a campaign (`solver.modal_model` naming the folder) it is renamed after the bridge
+//! girder it models: the bridge file's only girder, or `solver.modal_girder`
+//! ([`crate::Campaign::modal_folder_girder`]).
 //! Shapes: lateral p = U2, vertical h = U3, torsion α = UR1. Mode shapes are taken as unit-modal-mass
 //! normalised, which is what ABAQUS writes with mass normalisation (MDyn assumes the same).
 
@@ -82,7 +85,7 @@ fn rows<'a>(
         })
 }
 
-/// Parses an MDyn folder into a one-girder modal model. Errors name the file (by its name in the
+/// Parses an MDyn folder into a one-girder modal model named `name`, its girder named `path`. Errors name the file (by its name in the
 /// folder) and, where one line is at fault, the line.
 pub fn parse(t: &MdynTexts, name: &str) -> Result<ModalModel, ModalError> {
     let mut nodes: Vec<(i64, [f64; 3])> = Vec::new();
