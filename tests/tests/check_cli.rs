@@ -1,5 +1,5 @@
-//! End-to-end: `wvbi check` on the shipped campaigns and on broken variants, and `plan`/`run`
-//! refusing what it refuses before any database file is written; the own-bridge example checked and
+//! End-to-end: `wvbi check` on the shipped campaigns and on broken variants, and `plan`/`run`/`serve`
+//! refusing what it refuses before any database (or token) file is written; the own-bridge example checked and
 //! run to the end.
 
 // Test helpers: a failure here is a test failure.
@@ -43,6 +43,42 @@ fn listing(d: &Path) -> Vec<String> {
         .collect();
     v.sort();
     v
+}
+
+/// `wvbi serve FILE` in `dir` on a loopback port with a token, its output in files outside `dir`; a
+/// bounded wait (a serve that does not refuse would run until the campaign is done): killed after
+/// 120 s, which fails the test.
+fn serve_in(dir: &Path, file: &str) -> std::process::Output {
+    let logs = tempfile::tempdir().unwrap();
+    let (out, err) = (logs.path().join("stdout"), logs.path().join("stderr"));
+    let mut child = std::process::Command::new(common::wvbi())
+        .args(["serve", file, "--listen", "127.0.0.1:0", "--token", "t0ken"])
+        .current_dir(dir)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::fs::File::create(&out).unwrap())
+        .stderr(std::fs::File::create(&err).unwrap())
+        .spawn()
+        .expect("wvbi serve starts");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "wvbi serve {file} did not refuse the campaign (still running after 120 s); stderr: {}",
+                std::fs::read_to_string(&err).unwrap_or_default()
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    std::process::Output {
+        status,
+        stdout: std::fs::read(&out).unwrap(),
+        stderr: std::fs::read(&err).unwrap(),
+    }
 }
 
 #[test]
@@ -101,6 +137,11 @@ fn broken_campaigns_are_refused_by_check_plan_and_run_and_nothing_is_written() {
             assert_eq!(o.status.code(), Some(1), "{cmd:?}");
             assert_eq!(text(&o.stderr), err, "{cmd:?}");
         }
+        // serve refuses it the same way, before it binds or writes a database or token file.
+        let o = serve_in(&d, name);
+        assert_eq!(o.status.code(), Some(1), "serve {name}");
+        assert_eq!(text(&o.stderr), err, "serve {name}");
+        assert_eq!(text(&o.stdout), "", "serve {name}: no address line");
         assert_eq!(listing(&d), before, "{name}: a file was left behind");
     }
     std::fs::remove_dir_all(&d).unwrap();
@@ -147,6 +188,14 @@ fn a_modal_model_shorter_than_the_bridge_is_refused_before_a_database_exists() {
             "{cmd:?}"
         );
     }
+    let o = serve_in(&own, "long.toml");
+    assert_eq!(o.status.code(), Some(1), "serve");
+    assert_eq!(
+        text(&o.stderr),
+        format!("error: {msg}\n(`wvbi check long.toml` lists every check)\n"),
+        "serve"
+    );
+    assert_eq!(text(&o.stdout), "", "serve: no address line");
     assert_eq!(listing(&own), before, "a file was left behind");
     std::fs::remove_dir_all(&d).unwrap();
 }
@@ -178,13 +227,7 @@ fn the_own_bridge_example_runs_to_decided_critical_speeds() {
     let d = scratch("own-run");
     let db = d.join("own.wvbi.sqlite");
     let db_s = db.to_str().unwrap();
-    let o = run(&[
-        "run",
-        "examples/own-bridge/campaign.toml",
-        "--db",
-        db_s,
-        "--quiet",
-    ]);
+    let o = common::run_own_bridge(db_s);
     let err = text(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("0 failed"), "{err}");

@@ -49,6 +49,18 @@ pub fn run(args: &[&str]) -> std::process::Output {
         .expect("wvbi runs")
 }
 
+/// Runs the own-bridge example campaign (`examples/own-bridge/campaign.toml`) into the database `db`,
+/// quietly.
+pub fn run_own_bridge(db: &str) -> std::process::Output {
+    run(&[
+        "run",
+        "examples/own-bridge/campaign.toml",
+        "--db",
+        db,
+        "--quiet",
+    ])
+}
+
 /// Path of the `wvbi-worker` binary of the same profile as this test, built on first use.
 pub fn wvbi_worker() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
