@@ -13,18 +13,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{run_in, tiny_campaign, tiny_matrix, wvbi, wvbi_worker};
-
-fn ok(out: &std::process::Output) -> String {
-    assert!(
-        out.status.success(),
-        "command failed ({:?}):\nstdout:\n{}\nstderr:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{ok, run_in, tiny_campaign, tiny_matrix, worker, wvbi, wvbi_worker};
 
 /// Rows of `wvbi results --csv` keyed by (β, lane, gust, vehicle, record, speed), with the columns that
 /// must not depend on who computed a result or when (η maxima with where and when, mode, steps, seeds).
@@ -101,17 +90,6 @@ fn serve(dir: &Path, campaign: &Path, db: &str, listen: &str, token: &str) -> Se
         "first line is the bound address, got `{addr}`"
     );
     Serve { child, addr }
-}
-
-fn worker(dir: &Path, addr: &str, token: &str) -> Child {
-    Command::new(wvbi_worker())
-        .args(["--coordinator", &format!("http://{addr}"), "--token", token])
-        .args(["--threads", "1", "--cache-mb", "256"])
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("wvbi-worker starts")
 }
 
 fn wait_exit(child: &mut Child, timeout_s: u64) -> std::process::ExitStatus {

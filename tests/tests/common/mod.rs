@@ -95,3 +95,38 @@ pub fn tiny_matrix(records: u64) -> String {
          [policy]\nstop_at_first_accident = true\nlease_s = 20\nmax_attempts = 3\n"
     )
 }
+
+/// The stdout of a command that must succeed (else the test fails, showing both streams).
+pub fn ok(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "command failed ({:?}):\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The names in a directory, sorted.
+pub fn listing(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    v.sort();
+    v
+}
+
+/// A `wvbi-worker` process (one solver thread, 256 MiB cache) on the coordinator at `addr`, started in
+/// `dir`, its output discarded.
+pub fn worker(dir: &Path, addr: &str, token: &str) -> std::process::Child {
+    Command::new(wvbi_worker())
+        .args(["--coordinator", &format!("http://{addr}"), "--token", token])
+        .args(["--threads", "1", "--cache-mb", "256"])
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("wvbi-worker starts")
+}
