@@ -38,7 +38,13 @@ pub fn find_db(db: Option<PathBuf>) -> Result<PathBuf> {
     }
 }
 
-/// Opens an existing campaign database.
+/// Opens an existing campaign database read-only (the queries: nothing is written, created or
+/// migrated; a file that is not a campaign database is refused, naming it).
 pub async fn open(db: &Path) -> Result<SqliteStore> {
+    Ok(SqliteStore::open_reader(db).await?)
+}
+
+/// Opens an existing campaign database to leave a request in it (`wvbi retry`).
+pub async fn open_for_request(db: &Path) -> Result<SqliteStore> {
     Ok(SqliteStore::open_existing(db).await?)
 }

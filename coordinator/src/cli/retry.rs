@@ -6,7 +6,7 @@ use std::time::Duration;
 use anyhow::Result;
 use wvbi_coordinator::store::CampaignStore;
 
-use super::db::{find_db, open, runtime};
+use super::db::{find_db, open, open_for_request, runtime};
 
 /// Put jobs parked as failed back in the queue (the running coordinator, or the next one to start,
 /// picks the request up).
@@ -36,7 +36,7 @@ pub struct BackupArgs {
 pub fn retry(a: RetryArgs) -> Result<()> {
     let db = find_db(a.db)?;
     runtime()?.block_on(async move {
-        let store = open(&db).await?;
+        let store = open_for_request(&db).await?;
         let Some(req) = store.request_retry_failed().await? else {
             outln!("no failed jobs");
             store.close().await;

@@ -27,21 +27,24 @@ pub struct StatusArgs {
 pub fn status(a: StatusArgs) -> Result<()> {
     let db = find_db(a.db)?;
     runtime()?.block_on(async move {
-        let store = open(&db).await?;
         loop {
-            let s = store.status(now_ms()).await?;
+            // Opened for each report: a reader keeps no file open between them (a coordinator starting
+            // meanwhile may change the database's journal mode).
+            let store = open(&db).await?;
+            let s = store.status(now_ms()).await;
+            store.close().await;
+            let s = s?;
             if a.json {
                 outln!("{}", serde_json::to_string(&s)?);
             } else {
                 bytes(text(&db, &s).as_bytes());
             }
             if !a.watch || s.complete {
-                store.close().await;
                 return Ok(());
             }
             tokio::select! {
                 _ = tokio::time::sleep(Duration::from_secs(2)) => {}
-                _ = tokio::signal::ctrl_c() => { store.close().await; return Ok(()) },
+                _ = tokio::signal::ctrl_c() => return Ok(()),
             }
         }
     })

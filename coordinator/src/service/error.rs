@@ -20,6 +20,8 @@ fn store_text(e: &StoreError) -> String {
         | StoreError::Config(_)
         | StoreError::NoCampaign
         | StoreError::NoDatabase(_)
+        | StoreError::NotCampaign { .. }
+        | StoreError::SchemaMismatch { .. }
         | StoreError::Locked(_) => e.to_string(),
         _ => format!("the coordinator's store failed: {e}"),
     }

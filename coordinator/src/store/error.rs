@@ -23,6 +23,27 @@ pub enum StoreError {
         #[source]
         source: sqlx::migrate::MigrateError,
     },
+    /// The file is not a wvbi campaign database (nothing was changed).
+    #[error("{}: not a wvbi campaign database: {why}; nothing was changed", path.display())]
+    NotCampaign { path: PathBuf, why: String },
+    /// The database's applied migrations are not this build's (nothing was changed).
+    #[error("{}: the database's schema does not match this wvbi's migrations: {why}; nothing was changed", path.display())]
+    SchemaMismatch { path: PathBuf, why: String },
+    /// The disk of the database is full (SQLite's SQLITE_FULL after a checkpoint and a second try).
+    #[error(
+        "{}: the disk is full: the database is {} KiB and its write-ahead log grows to {} KiB between \
+         checkpoints, so {} needs at least {} KiB free (plus the database's growth, about 0.5 KiB per \
+         result still to come); {}; nothing committed is lost: free some space and run again to resume",
+        db.display(), db_bytes / 1024, wal_limit_bytes / 1024, dir.display(), (wal_limit_bytes + 65536) / 1024,
+        if *checkpointed { "the log was checkpointed into the database" } else { "the log could not be checkpointed (the database could not grow)" }
+    )]
+    DiskFull {
+        db: PathBuf,
+        dir: PathBuf,
+        db_bytes: u64,
+        wal_limit_bytes: u64,
+        checkpointed: bool,
+    },
     /// Another coordinator holds the database.
     #[error("{}: another coordinator (`wvbi run` or `wvbi serve`) is running on this database", .0.display())]
     Locked(PathBuf),

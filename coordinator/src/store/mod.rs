@@ -16,6 +16,7 @@ mod error;
 mod memory;
 mod sqlite;
 mod sqlite_load;
+mod sqlite_open;
 mod statistics;
 #[cfg(test)]
 mod suite;

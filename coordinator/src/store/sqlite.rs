@@ -17,6 +17,7 @@ use sqlx::{ConnectOptions, Connection, QueryBuilder, Row, SqliteConnection, Sqli
 use wvbi_core::config::{Campaign, CampaignSources};
 use wvbi_core::seeds::{road_record_seed, wind_record_seed};
 
+use super::sqlite_open;
 use super::writer::Writer;
 use super::*;
 
@@ -38,20 +39,32 @@ pub fn default_db(campaign_name: &str) -> PathBuf {
     PathBuf::from(format!("{safe}.wvbi.sqlite"))
 }
 
-/// Connection options. `cache_kib`: SQLite's page cache per connection.
-fn options(path: &Path, create: bool, cache_kib: u32) -> SqliteConnectOptions {
-    SqliteConnectOptions::new()
+/// Connection options of a writer. `cache_kib`: SQLite's page cache per connection. `wal`: put the
+/// database in WAL mode (a coordinator); otherwise its journal mode is left as it is.
+fn options(path: &Path, create: bool, cache_kib: u32, wal: bool) -> SqliteConnectOptions {
+    let o = SqliteConnectOptions::new()
         .filename(path)
         .create_if_missing(create)
-        .journal_mode(SqliteJournalMode::Wal)
         .synchronous(SqliteSynchronous::Normal)
         .busy_timeout(Duration::from_secs(30))
         .foreign_keys(true)
         .pragma("cache_size", format!("-{cache_kib}"))
-        // Checkpoint the WAL every ~16 MiB rather than 4 MiB: job rows updated twice (leased, then
-        // done) between checkpoints are copied into the database once.
-        .pragma("wal_autocheckpoint", "4000")
-        .log_statements(log::LevelFilter::Off)
+        // The writer sets its own threshold from the database's size (`sqlite_open::wal_pages`); the
+        // pool's rare writes (the campaign, statistics) use the largest, and truncate the log to it.
+        .pragma(
+            "wal_autocheckpoint",
+            sqlite_open::wal_pages(i64::MAX).to_string(),
+        )
+        .pragma(
+            "journal_size_limit",
+            (sqlite_open::wal_pages(i64::MAX) * 4096).to_string(),
+        )
+        .log_statements(log::LevelFilter::Off);
+    if wal {
+        o.journal_mode(SqliteJournalMode::Wal)
+    } else {
+        o
+    }
 }
 
 /// Takes the coordinator's exclusive lock on a database: an OS lock on `<db>.lock`, released when the
@@ -87,38 +100,121 @@ pub struct SqliteStore {
     writer_task: tokio::sync::Mutex<Option<tokio::task::JoinHandle<()>>>,
     /// The coordinator's exclusive lock on the database, held until the store is closed or dropped.
     lock: Mutex<Option<std::fs::File>>,
+    /// A coordinator's store: left in rollback-journal mode when closed.
+    coordinator: bool,
+    /// A reader of a database of an older schema reads a migrated copy kept here.
+    _copy: Option<tempfile::TempDir>,
 }
 
 impl SqliteStore {
-    /// Opens the database a coordinator serves from: takes its exclusive lock, creates the file if it
-    /// does not exist, applies the migrations and starts the writer.
+    /// Opens the database a coordinator serves from: refuses a file that is not a campaign database
+    /// (a directory, a text file, another application's SQLite file) before creating anything, takes
+    /// its exclusive lock, creates the file if it does not exist, applies the migrations and starts the
+    /// writer.
     pub async fn open_coordinator(path: &Path) -> Result<SqliteStore, StoreError> {
+        sqlite_open::check_servable(path).await?;
         let lock = lock(path)?;
-        Self::open_inner(path, true, Some(lock)).await
+        Self::open_inner(path, true, Some(lock), None).await
     }
 
-    /// Opens an existing database (for queries and requests); it must exist.
+    /// Opens an existing campaign database to leave a request in it (`wvbi retry`): it must exist and
+    /// be a campaign database; an older schema is migrated (this is a writer).
     pub async fn open_existing(path: &Path) -> Result<SqliteStore, StoreError> {
-        if !path.exists() {
-            return Err(StoreError::NoDatabase(path.to_path_buf()));
+        let pool = sqlite_open::read_only_pool(path).await?;
+        let schema = sqlite_open::schema(&pool, path).await;
+        pool.close().await;
+        if schema? == sqlite_open::Schema::Blank {
+            return Err(StoreError::NotCampaign {
+                path: path.to_path_buf(),
+                why: "it holds no tables".into(),
+            });
         }
-        Self::open_inner(path, false, None).await
+        Self::open_inner(path, false, None, None).await
+    }
+
+    /// Opens an existing campaign database read-only, for queries (`status`, `results`, `failed`,
+    /// `backup`, `simulate --job`, `report`): nothing is written, created or migrated, and it works in
+    /// a read-only directory. A database of an older schema is read through a migrated copy in a
+    /// temporary directory. Writes through this store fail.
+    pub async fn open_reader(path: &Path) -> Result<SqliteStore, StoreError> {
+        let pool = sqlite_open::read_only_pool(path).await?;
+        let schema = match sqlite_open::schema(&pool, path).await {
+            Ok(s) => s,
+            Err(e) => {
+                pool.close().await;
+                return Err(e);
+            }
+        };
+        match schema {
+            sqlite_open::Schema::Current => Ok(SqliteStore {
+                path: path.to_path_buf(),
+                pool,
+                writer: Mutex::new(None),
+                writer_task: tokio::sync::Mutex::new(None),
+                lock: Mutex::new(None),
+                coordinator: false,
+                _copy: None,
+            }),
+            sqlite_open::Schema::Blank => {
+                pool.close().await;
+                Err(StoreError::NotCampaign {
+                    path: path.to_path_buf(),
+                    why: "it holds no tables".into(),
+                })
+            }
+            sqlite_open::Schema::Older { applied, known } => {
+                tracing::info!(
+                    "{}: schema of an older wvbi ({applied} of {known} migrations); reading a migrated copy",
+                    path.display()
+                );
+                let dir = tempfile::tempdir().map_err(|source| StoreError::Io {
+                    path: std::env::temp_dir(),
+                    what: "cannot create a temporary directory",
+                    source,
+                })?;
+                let copy = dir.path().join("copy.wvbi.sqlite");
+                let r = sqlx::query("VACUUM INTO ?")
+                    .bind(copy.display().to_string())
+                    .execute(&pool)
+                    .await;
+                pool.close().await;
+                r?;
+                let mut s = Self::open_inner(&copy, false, None, Some(dir)).await?;
+                s.path = path.to_path_buf();
+                Ok(s)
+            }
+        }
     }
 
     async fn open_inner(
         path: &Path,
         create: bool,
         lock: Option<std::fs::File>,
+        copy: Option<tempfile::TempDir>,
     ) -> Result<SqliteStore, StoreError> {
         let open_err = |source| StoreError::Open {
             path: path.to_path_buf(),
             source,
         };
-        let pool = SqlitePoolOptions::new()
-            .max_connections(2)
-            .connect_with(options(path, create, 1024))
-            .await
-            .map_err(open_err)?;
+        let coordinator = lock.is_some();
+        // Putting a database into WAL mode needs a moment alone with it, which the busy timeout does
+        // not wait for: retry while a reader has it open.
+        let mut tries = 0;
+        let pool = loop {
+            match SqlitePoolOptions::new()
+                .max_connections(2)
+                .connect_with(options(path, create, 1024, coordinator))
+                .await
+            {
+                Err(sqlx::Error::Database(d))
+                    if tries < 50 && d.code().is_some_and(|c| c == "5" || c == "6") =>
+                {
+                    tries += 1;
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                r => break r.map_err(open_err)?,
+            }
+        };
         MIGRATOR
             .run(&pool)
             .await
@@ -126,16 +222,18 @@ impl SqliteStore {
                 path: path.to_path_buf(),
                 source,
             })?;
-        let conn = SqliteConnection::connect_with(&options(path, false, 1024))
+        let conn = SqliteConnection::connect_with(&options(path, false, 1024, coordinator))
             .await
             .map_err(open_err)?;
-        let (writer, task) = Writer::start(conn);
+        let (writer, task) = Writer::start(conn, path.to_path_buf());
         Ok(SqliteStore {
             path: path.to_path_buf(),
             pool,
             writer: Mutex::new(Some(writer)),
             writer_task: tokio::sync::Mutex::new(Some(task)),
             lock: Mutex::new(lock),
+            coordinator,
+            _copy: copy,
         })
     }
 
@@ -667,8 +765,20 @@ impl CampaignStore for SqliteStore {
         if let Some(task) = self.writer_task.lock().await.take() {
             let _ = task.await;
         }
-        // Closing the last connection checkpoints the write-ahead log into the database file.
+        // Closing the last connection checkpoints the write-ahead log into the database file. A
+        // connection returned to the pool while it was closing can be left idle in it (sqlx closes
+        // the idle ones it finds before waiting for the others): close again until none is left.
         self.pool.close().await;
+        for _ in 0..200 {
+            if self.pool.size() == 0 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+            self.pool.close().await;
+        }
+        if self.coordinator {
+            sqlite_open::leave_in_rollback_mode(&self.path).await;
+        }
         drop(self.lock.lock().unwrap_or_else(|e| e.into_inner()).take());
     }
 
@@ -790,8 +900,9 @@ mod tests {
 
     use super::*;
 
-    /// A database of the first schema (0001 only) with one result opens with this build: the deck
-    /// columns are added empty and the stored maxima keep their meaning (the whole crossing).
+    /// A database of the first schema (0001 only) with one result is read by this build through a
+    /// migrated copy: the deck columns are empty, the stored maxima keep their meaning (the whole
+    /// crossing), and the file itself is not changed (readers never write).
     #[tokio::test]
     async fn a_first_schema_database_gains_empty_deck_columns() {
         let dir = tempfile::tempdir().unwrap();
@@ -804,7 +915,7 @@ mod tests {
         .unwrap();
         let db = dir.path().join("old.wvbi.sqlite");
         let pool = SqlitePoolOptions::new()
-            .connect_with(options(&db, true, 1024))
+            .connect_with(options(&db, true, 1024, true))
             .await
             .unwrap();
         sqlx::migrate::Migrator::new(first.as_path())
@@ -824,8 +935,9 @@ mod tests {
             sqlx::query(sql).execute(&pool).await.unwrap();
         }
         pool.close().await;
+        let bytes = std::fs::read(&db).unwrap();
 
-        let s = SqliteStore::open_existing(&db).await.unwrap();
+        let s = SqliteStore::open_reader(&db).await.unwrap();
         let rs = s.results(&Filter::default()).await.unwrap();
         assert_eq!(rs.len(), 1);
         let r = &rs[0].result;
@@ -839,5 +951,12 @@ mod tests {
                 .unwrap();
         assert_eq!(view, (1.01, None));
         s.close().await;
+        assert_eq!(std::fs::read(&db).unwrap(), bytes, "the file is unchanged");
+        let beside: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with("old.wvbi.sqlite"))
+            .collect();
+        assert_eq!(beside, ["old.wvbi.sqlite"], "no file left beside it");
     }
 }

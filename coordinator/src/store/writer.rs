@@ -2,11 +2,12 @@
 //! each time it wakes (group commit), so that many small reports cost one commit.
 
 use std::collections::HashMap;
+use std::path::PathBuf;
 
 use sqlx::{Connection, QueryBuilder, SqliteConnection};
 use tokio::sync::{mpsc, oneshot};
 
-use super::{now_ms, StoreError, WriteSet};
+use super::{now_ms, sqlite_open, StoreError, WriteSet};
 
 type Ack = oneshot::Sender<Result<(), String>>;
 
@@ -20,12 +21,17 @@ pub(super) struct Writer {
 const GROUP: usize = 256;
 
 impl Writer {
-    /// Starts the writer task on `conn`.
-    pub(super) fn start(mut conn: SqliteConnection) -> (Writer, tokio::task::JoinHandle<()>) {
+    /// Starts the writer task on `conn`, a connection to the database `db`.
+    pub(super) fn start(
+        mut conn: SqliteConnection,
+        db: PathBuf,
+    ) -> (Writer, tokio::task::JoinHandle<()>) {
         let (tx, mut rx) = mpsc::unbounded_channel::<(WriteSet, Ack)>();
         let handle = tokio::spawn(async move {
             // Once a commit failed, memory is ahead of the database: refuse everything after it.
             let mut failed: Option<String> = None;
+            let mut wal = WalPolicy::default();
+            wal.update(&mut conn).await;
             while let Some(first) = rx.recv().await {
                 let mut batch = vec![first];
                 while batch.len() < GROUP {
@@ -40,16 +46,24 @@ impl Writer {
                     }
                     continue;
                 }
-                let now = now_ms();
-                let res: Result<(), StoreError> = async {
-                    let mut t = conn.begin().await?;
-                    for (w, _) in &batch {
-                        write_set(&mut t, w, now).await?;
+                let mut res = commit_batch(&mut conn, &batch).await;
+                if res.as_ref().is_err_and(sqlite_open::is_disk_full) {
+                    // The batch was rolled back. Move the log into the database and truncate it, which
+                    // frees its space, and try once more.
+                    let ck = execute(&mut conn, "PRAGMA wal_checkpoint(TRUNCATE)".into()).await;
+                    tracing::warn!(
+                        "{}: the disk is full; checkpointed the write-ahead log ({}) and trying again",
+                        db.display(),
+                        if ck.is_ok() { "done" } else { "incomplete" }
+                    );
+                    res = commit_batch(&mut conn, &batch).await;
+                    if res.as_ref().is_err_and(sqlite_open::is_disk_full) {
+                        res = Err(wal.disk_full(&db, ck.is_ok()));
                     }
-                    t.commit().await?;
-                    Ok(())
                 }
-                .await;
+                if res.is_ok() {
+                    wal.committed(&mut conn).await;
+                }
                 let res = res.map_err(|e| e.to_string());
                 if let Err(e) = &res {
                     tracing::error!("store write failed: {e}");
@@ -59,6 +73,7 @@ impl Writer {
                     let _ = ack.send(res.clone());
                 }
             }
+            let _ = conn.close().await;
         });
         (Writer { tx }, handle)
     }
@@ -96,6 +111,101 @@ impl Writer {
                     .map_err(|_| stopped())?
                     .map_err(StoreError::WriterStopped),
             }
+        }
+    }
+}
+
+/// A boxed future of the writer's helpers (boxed so that the writer task's future stays `Send` for
+/// every lifetime, which sqlx's executors otherwise fail to prove).
+type Boxed<'a, T> = std::pin::Pin<Box<dyn std::future::Future<Output = T> + Send + 'a>>;
+
+/// Commits a batch of write sets in one transaction (rolled back whole on error).
+fn commit_batch<'a>(
+    conn: &'a mut SqliteConnection,
+    batch: &'a [(WriteSet, Ack)],
+) -> Boxed<'a, Result<(), StoreError>> {
+    Box::pin(async move {
+        let now = now_ms();
+        let mut t = conn.begin().await?;
+        for (w, _) in batch {
+            write_set(&mut t, w, now).await?;
+        }
+        t.commit().await?;
+        Ok(())
+    })
+}
+
+/// Runs one statement without parameters.
+fn execute<'a>(conn: &'a mut SqliteConnection, sql: String) -> Boxed<'a, Result<(), StoreError>> {
+    Box::pin(async move {
+        sqlx::query(&sql).execute(&mut *conn).await?;
+        Ok(())
+    })
+}
+
+/// The database's page count and page size.
+fn db_pages(conn: &mut SqliteConnection) -> Boxed<'_, Result<(i64, i64), StoreError>> {
+    Box::pin(async move {
+        Ok(sqlx::query_as(
+            "SELECT (SELECT page_count FROM pragma_page_count()), (SELECT page_size FROM pragma_page_size())",
+        )
+        .fetch_one(&mut *conn)
+        .await?)
+    })
+}
+
+/// The writer's checkpoint threshold, kept at [`sqlite_open::wal_pages`] of the database's size: read
+/// again every `RECHECK` commits (the database grows slowly), set only when it changes.
+#[derive(Default)]
+struct WalPolicy {
+    pages: i64,
+    page_size: i64,
+    commits: u32,
+}
+
+impl WalPolicy {
+    const RECHECK: u32 = 256;
+
+    async fn committed(&mut self, conn: &mut SqliteConnection) {
+        self.commits += 1;
+        if self.commits.is_multiple_of(Self::RECHECK) {
+            self.update(conn).await;
+        }
+    }
+
+    async fn update(&mut self, conn: &mut SqliteConnection) {
+        let Ok((count, page_size)) = db_pages(conn).await else {
+            return;
+        };
+        let pages = sqlite_open::wal_pages(count);
+        if pages == self.pages {
+            return;
+        }
+        let set = async {
+            execute(conn, format!("PRAGMA wal_autocheckpoint = {pages}")).await?;
+            execute(
+                conn,
+                format!("PRAGMA journal_size_limit = {}", pages * page_size),
+            )
+            .await
+        };
+        if set.await.is_ok() {
+            (self.pages, self.page_size) = (pages, page_size);
+        }
+    }
+
+    /// The error of a disk still full after a checkpoint: where, and how much room the store needs.
+    fn disk_full(&self, db: &std::path::Path, checkpointed: bool) -> StoreError {
+        let dir = match db.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        StoreError::DiskFull {
+            db: db.to_path_buf(),
+            dir,
+            db_bytes: std::fs::metadata(db).map_or(0, |m| m.len()),
+            wal_limit_bytes: (self.pages * self.page_size.max(512)) as u64,
+            checkpointed,
         }
     }
 }
