@@ -318,7 +318,7 @@ fn report_of_a_finished_and_an_unfinished_campaign() {
             "--db",
             "r.wvbi.sqlite",
             "--token",
-            "t",
+            "report-test-token-0123",
         ])
         .current_dir(dir)
         .stdout(Stdio::piped())

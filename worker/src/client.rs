@@ -166,6 +166,102 @@ pub fn backoff(failures: u32) -> Duration {
     Duration::from_millis((100u64 << failures.min(6)).min(5000))
 }
 
+/// How long a stopping worker (SIGTERM, SIGINT) waits for the jobs it is running, and for each answer
+/// of the coordinator, before it exits anyway (what it has not reported is run again elsewhere).
+pub const STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// The stop request and, once it came, the deadline by which the worker exits.
+struct Stopping {
+    rx: watch::Receiver<bool>,
+    deadline: Option<Instant>,
+}
+
+impl Stopping {
+    /// Whether a stop was requested (the grace period starts at the first call that sees it).
+    fn now(&mut self) -> bool {
+        if self.deadline.is_none() && *self.rx.borrow() {
+            self.deadline = Some(Instant::now() + STOP_GRACE);
+        }
+        self.deadline.is_some()
+    }
+
+    /// Whether the grace period is over.
+    fn overdue(&mut self) -> bool {
+        self.now() && self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    /// Resolves at the next thing a waiting worker must react to: the stop request, or once stopping,
+    /// the end of the grace period.
+    async fn next_event(&mut self) {
+        loop {
+            if self.now() {
+                if let Some(d) = self.deadline {
+                    tokio::time::sleep_until(d.into()).await;
+                }
+                return;
+            }
+            if self.rx.changed().await.is_err() {
+                // The sender is gone: no stop can come any more.
+                std::future::pending::<()>().await;
+            }
+            if *self.rx.borrow() {
+                return;
+            }
+        }
+    }
+
+    /// Resolves once the grace period is over (never before a stop is requested).
+    async fn expired(&mut self) {
+        while !self.overdue() {
+            self.next_event().await;
+        }
+    }
+
+    /// Sleeps `d`, or less when a stop is requested or its grace period ends.
+    async fn pause(&mut self, d: Duration) {
+        tokio::select! {
+            _ = tokio::time::sleep(d) => {}
+            _ = self.next_event() => {}
+        }
+    }
+}
+
+/// A call to the coordinator that gives up when a stopping worker's grace period ends.
+async fn bounded<T>(
+    stop: &mut Stopping,
+    call: impl std::future::Future<Output = Result<T, Status>>,
+) -> Result<T, Status> {
+    tokio::select! {
+        r = call => r,
+        _ = stop.expired() => Err(Status::deadline_exceeded("stopping: no answer within the grace period")),
+    }
+}
+
+/// Closes the solver pool's queue when the worker returns, however it returns: jobs not started are
+/// dropped and idle solver threads end.
+struct ClosePool(Arc<Queue>);
+
+impl Drop for ClosePool {
+    fn drop(&mut self) {
+        let mut q = self.0.jobs.lock().unwrap_or_else(|e| e.into_inner());
+        q.0.clear();
+        q.1 = true;
+        drop(q);
+        self.0.ready.notify_all();
+    }
+}
+
+/// A stopping worker that cannot reach the coordinator, or whose grace period ended, exits: what it
+/// has not reported is lost only in that those jobs are run again once their leases expire.
+fn stopped_anyway(stats: Stats, unreported: usize, why: &str) -> Result<(Exit, Stats), Fatal> {
+    if unreported > 0 {
+        tracing::warn!(
+            "stopping without reporting {unreported} jobs ({why}); they will be run again"
+        );
+    }
+    Ok((Exit::Stopped, stats))
+}
+
 enum CallError {
     Fatal(Fatal),
     Unknown,
@@ -370,7 +466,11 @@ pub fn cpu_features() -> Vec<String> {
 }
 
 /// Runs a worker until the campaign is complete, `stop` turns true, or a fatal error.
-pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, Stats), Fatal> {
+pub async fn run(cfg: Config, stop: watch::Receiver<bool>) -> Result<(Exit, Stats), Fatal> {
+    let mut stop = Stopping {
+        rx: stop,
+        deadline: None,
+    };
     let auth: MetadataValue<_> = format!("{}{}", wvbi_proto::BEARER_PREFIX, cfg.token)
         .parse()
         .map_err(|_| Fatal::TokenNotAscii)?;
@@ -391,6 +491,7 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
         jobs: Mutex::new((VecDeque::new(), false)),
         ready: Condvar::new(),
     });
+    let _close_pool = ClosePool(queue.clone());
     let (done_tx, mut done_rx) = mpsc::unbounded_channel::<Done>();
     let mut pool: Vec<std::thread::JoinHandle<()>> = Vec::new();
     // Jobs leased and not yet reported: job id → attempt.
@@ -402,22 +503,23 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
     let mut down_since: Option<Instant> = None;
 
     'register: loop {
-        if *stop.borrow() && in_flight.is_empty() {
-            return Ok((Exit::Stopped, stats));
+        if stop.now() && (in_flight.is_empty() || stop.overdue()) {
+            return stopped_anyway(stats, in_flight.len(), "the grace period ended");
         }
         // Register.
-        let reg = client
-            .inner
-            .clone()
-            .register(client.req(pb::RegisterRequest {
+        let mut inner = client.inner.clone();
+        let reg = bounded(
+            &mut stop,
+            inner.register(client.req(pb::RegisterRequest {
                 worker_name: cfg.name.clone(),
                 hostname: hostname(),
                 threads: threads as u32,
                 cache_mb: cfg.cache_mb,
                 solver_version: cfg.mode.solver_version(),
                 cpu_features: cpu_features(),
-            }))
-            .await;
+            })),
+        )
+        .await;
         let reg = match reg {
             Ok(r) => {
                 failures = 0;
@@ -428,8 +530,11 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                 CallError::Fatal(f) => return Err(f),
                 CallError::Unknown => {
                     failures += 1;
-                    tokio::time::sleep(backoff(failures)).await;
+                    stop.pause(backoff(failures)).await;
                     continue 'register;
+                }
+                CallError::Retry(s) if stop.now() => {
+                    return stopped_anyway(stats, in_flight.len(), &cause(&s));
                 }
                 CallError::Retry(s) => {
                     failures += 1;
@@ -450,10 +555,7 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                         cause(&s),
                         backoff(failures)
                     );
-                    tokio::select! {
-                        _ = tokio::time::sleep(backoff(failures)) => {}
-                        _ = stop.changed() => {}
-                    }
+                    stop.pause(backoff(failures)).await;
                     continue 'register;
                 }
             },
@@ -461,20 +563,24 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
         let worker_id = reg.worker_id;
         tracing::info!(worker_id, campaign = %reg.campaign_id, "registered");
         if cfg.mode == Mode::Solver && exec.as_ref().map(|e| &e.0) != Some(&reg.campaign_hash) {
-            let asset = client
-                .inner
-                .clone()
-                .fetch_asset(client.req(pb::FetchAssetRequest {
+            let mut inner = client.inner.clone();
+            let asset = bounded(
+                &mut stop,
+                inner.fetch_asset(client.req(pb::FetchAssetRequest {
                     content_hash: reg.campaign_hash.clone(),
-                }))
-                .await;
+                })),
+            )
+            .await;
             let asset = match asset {
                 Ok(a) => a.into_inner(),
                 Err(s) => match classify(s) {
                     CallError::Fatal(f) => return Err(f),
+                    _ if stop.now() => {
+                        return stopped_anyway(stats, in_flight.len(), "stopping");
+                    }
                     _ => {
                         failures += 1;
-                        tokio::time::sleep(backoff(failures)).await;
+                        stop.pause(backoff(failures)).await;
                         continue 'register;
                     }
                 },
@@ -485,9 +591,12 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                 return Err(Fatal::AssetHash);
             }
             let cache = (cfg.cache_mb as usize) << 20;
-            let e = tokio::task::spawn_blocking(move || Executor::new(&sources, cache))
-                .await
-                .map_err(|e| Fatal::Build(e.to_string()))??;
+            let build = tokio::task::spawn_blocking(move || Executor::new(&sources, cache));
+            let e = tokio::select! {
+                e = build => e.map_err(|e| Fatal::Build(e.to_string()))??,
+                // Nothing is leased yet: a stop during the build ends the worker at once.
+                _ = stop.next_event() => return stopped_anyway(stats, in_flight.len(), "stopping"),
+            };
             let e = Arc::new(e);
             // A new campaign: a new pool.
             {
@@ -508,7 +617,7 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
         let mut complete = false;
 
         loop {
-            let stopping = *stop.borrow();
+            let stopping = stop.now();
             // Hand back what has not started.
             if stopping {
                 let unstarted: Vec<pb::Job> = {
@@ -520,18 +629,49 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                     for id in &ids {
                         in_flight.remove(id);
                     }
-                    match client
-                        .inner
-                        .clone()
-                        .release_jobs(client.req(pb::ReleaseRequest {
+                    let mut inner = client.inner.clone();
+                    match bounded(
+                        &mut stop,
+                        inner.release_jobs(client.req(pb::ReleaseRequest {
                             worker_id,
                             job_ids: ids.clone(),
-                        }))
-                        .await
+                        })),
+                    )
+                    .await
                     {
                         Ok(r) => stats.released += r.into_inner().released as u64,
-                        Err(s) => tracing::warn!("release failed ({s}); the leases will expire"),
+                        Err(s) => {
+                            tracing::warn!(
+                                "release failed ({}); the leases will expire",
+                                cause(&s)
+                            );
+                            if !matches!(classify(s), CallError::Unknown) {
+                                return stopped_anyway(stats, in_flight.len(), "stopping");
+                            }
+                        }
                     }
+                }
+                // Running jobs that did not finish within the grace period are handed back too (a
+                // solver thread cannot be interrupted; its result is dropped) and the worker exits.
+                if stop.overdue() {
+                    let ids: Vec<u64> = in_flight.keys().copied().collect();
+                    if !ids.is_empty() {
+                        let mut inner = client.inner.clone();
+                        let release = inner.release_jobs(client.req(pb::ReleaseRequest {
+                            worker_id,
+                            job_ids: ids,
+                        }));
+                        if let Ok(Ok(r)) =
+                            tokio::time::timeout(Duration::from_secs(1), release).await
+                        {
+                            stats.released += r.into_inner().released as u64;
+                        }
+                    }
+                    return stopped_anyway(
+                        stats,
+                        in_flight.len(),
+                        "still running at the end of the grace period",
+                    );
                 }
             }
             // Lease more while there is room.
@@ -548,15 +688,16 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                     })
                     .collect();
                 let want = batch - in_flight.len();
-                match client
-                    .inner
-                    .clone()
-                    .lease_jobs(client.req(pb::LeaseRequest {
+                let mut inner = client.inner.clone();
+                match bounded(
+                    &mut stop,
+                    inner.lease_jobs(client.req(pb::LeaseRequest {
                         worker_id,
                         max_jobs: want as u32,
                         held_wind_records: held,
-                    }))
-                    .await
+                    })),
+                )
+                .await
                 {
                     Ok(r) => {
                         failures = 0;
@@ -618,7 +759,7 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                 tokio::select! {
                     d = done_rx.recv() => if let Some(d) = d { absorb(d, &mut pending_results, &mut pending_failures, &mut cancelled, &mut in_flight) },
                     _ = tokio::time::sleep(wait) => {}
-                    _ = stop.changed() => {}
+                    _ = stop.next_event() => {}
                 }
             }
             while let Ok(d) = done_rx.try_recv() {
@@ -637,7 +778,8 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                     results: pending_results.clone(),
                     failures: pending_failures.clone(),
                 };
-                match client.inner.clone().report_results(client.req(req)).await {
+                let mut inner = client.inner.clone();
+                match bounded(&mut stop, inner.report_results(client.req(req))).await {
                     Ok(r) => {
                         failures = 0;
                         let r = r.into_inner();
@@ -656,10 +798,13 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
                     Err(s) => match classify(s) {
                         CallError::Fatal(f) => return Err(f),
                         CallError::Unknown => continue 'register,
+                        CallError::Retry(s) if stop.now() => {
+                            return stopped_anyway(stats, in_flight.len(), &cause(&s));
+                        }
                         CallError::Retry(s) => {
                             failures += 1;
                             tracing::warn!("report failed ({}); retrying", cause(&s));
-                            tokio::time::sleep(backoff(failures)).await;
+                            stop.pause(backoff(failures)).await;
                             if failures > 3 {
                                 continue 'register;
                             }
@@ -671,14 +816,15 @@ pub async fn run(cfg: Config, mut stop: watch::Receiver<bool>) -> Result<(Exit, 
             if !in_flight.is_empty() && last_heartbeat.elapsed() >= heartbeat_every {
                 last_heartbeat = Instant::now();
                 let ids: Vec<u64> = in_flight.keys().copied().collect();
-                match client
-                    .inner
-                    .clone()
-                    .heartbeat(client.req(pb::HeartbeatRequest {
+                let mut inner = client.inner.clone();
+                match bounded(
+                    &mut stop,
+                    inner.heartbeat(client.req(pb::HeartbeatRequest {
                         worker_id,
                         job_ids: ids,
-                    }))
-                    .await
+                    })),
+                )
+                .await
                 {
                     Ok(r) => {
                         for id in r.into_inner().cancelled_job_ids {

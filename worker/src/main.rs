@@ -4,8 +4,10 @@
 //! wvbi-worker --coordinator URL (--token T | --token-file F) [--ca PEM] [--threads N] [--cache-mb M]
 //! ```
 //!
-//! Exit status: 0 when the campaign is complete or after SIGTERM/SIGINT (jobs not started are handed
-//! back, running ones finish and are reported); 3 when the coordinator refuses the token; 4 when the
+//! Exit status: 0 when the campaign is complete or after SIGTERM/SIGINT, in every state within a few
+//! seconds (jobs not started are handed back; running ones finish and are reported if they do within
+//! `STOP_GRACE`, 5 s, and otherwise handed back too; a coordinator that cannot be reached is not waited
+//! for, and a second signal ends the worker at once: what it did not report is run again); 3 when the coordinator refuses the token; 4 when the
 //! coordinator stayed unreachable for `--give-up-after` seconds; 1 on any other error that retrying
 //! cannot fix (among them a coordinator of another solver version, which refuses the worker). A
 //! coordinator that is down is retried with capped backoff.
@@ -124,10 +126,18 @@ fn main() -> ExitCode {
                 _ = term.recv() => {}
                 _ = tokio::signal::ctrl_c() => {}
             }
-            tracing::info!("stopping: handing back jobs not started, finishing the others");
+            tracing::info!(
+                "stopping: handing back jobs not started, finishing the others (at most {} s)",
+                wvbi_worker::client::STOP_GRACE.as_secs()
+            );
             let _ = stop_tx.send(true);
-            // Keep the sender alive until the worker is done.
-            std::future::pending::<()>().await;
+            // A second signal ends the worker at once (its unreported jobs are run again elsewhere).
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            eprintln!("stopped at once (second signal)");
+            std::process::exit(0);
         });
         match wvbi_worker::run(cfg, stop_rx).await {
             Ok((exit, stats)) => {

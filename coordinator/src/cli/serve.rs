@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use wvbi_coordinator::service::{self, CoordinatorBuilder, Tls};
 use wvbi_coordinator::store::{default_db, CampaignStore, SqliteStore};
-use wvbi_coordinator::token::serve_token;
+use wvbi_coordinator::token::{serve_token, token_path};
 
 use super::db::runtime;
 use super::run::{describe, load_sources};
@@ -24,7 +24,8 @@ pub struct ServeArgs {
     /// The campaign database (default: <campaign name>.wvbi.sqlite in the current directory).
     #[arg(long)]
     pub db: Option<PathBuf>,
-    /// The token workers must present (default: read from, or generated into, <db>.token).
+    /// The token workers must present, at least 16 bytes (default: read from, or generated into,
+    /// <db>.token).
     #[arg(long, conflicts_with = "token_file")]
     pub token: Option<String>,
     /// A file whose first line is the token.
@@ -51,6 +52,40 @@ pub struct ServeArgs {
 
 fn read_file(p: &Path, what: &str) -> Result<Vec<u8>> {
     std::fs::read(p).with_context(|| format!("{what} {}: cannot read", p.display()))
+}
+
+/// The shortest token `serve` accepts, bytes.
+pub const MIN_TOKEN_BYTES: usize = 16;
+
+/// The token of `serve` when one is given (`--token`, `--token-file`) or kept in `<db>.token`, read
+/// and checked (not empty, at least [`MIN_TOKEN_BYTES`]); `None`: one is to be generated.
+fn given_token(a: &ServeArgs, db: &Path) -> Result<Option<String>> {
+    let kept = token_path(db);
+    let (what, token): (String, Result<String>) = match (&a.token, &a.token_file) {
+        (None, None) if !kept.exists() => return Ok(None),
+        (None, None) => (
+            kept.display().to_string(),
+            wvbi_worker::read_token(None, Some(&kept)).map_err(Into::into),
+        ),
+        (Some(t), None) => (
+            "--token".to_string(),
+            wvbi_worker::read_token(Some(t), None).map_err(|e| anyhow::anyhow!("--token: {e}")),
+        ),
+        (_, Some(f)) => (
+            format!("--token-file {}", f.display()),
+            wvbi_worker::read_token(None, Some(f)).map_err(Into::into),
+        ),
+    };
+    let token = token?;
+    if token.len() < MIN_TOKEN_BYTES {
+        bail!(
+            "{what}: the token is {} bytes; serve needs at least {MIN_TOKEN_BYTES} (without a token, \
+             serve generates a 256-bit one into {})",
+            token.len(),
+            kept.display()
+        );
+    }
+    Ok(Some(token))
 }
 
 /// `wvbi serve`.
@@ -80,21 +115,30 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     let db =
         a.db.clone()
             .unwrap_or_else(|| default_db(&campaign.spec.name));
+    // Every argument is checked before a file is created: the token given or kept (the database is
+    // checked by the store before it takes its lock), the address by binding it.
+    let kept = given_token(&a, &db)?;
     runtime()?.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("--listen {addr}: cannot bind"))?;
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
         let prepared = service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
         describe(&prepared, &db);
         let policy = service::policy_of(&campaign);
-        let (token, generated) = serve_token(a.token.as_deref(), a.token_file.as_deref(), &db)?;
-        if let Some(p) = generated {
-            eprintln!(
-                "generated a token in {} (give it to workers with --token-file)",
-                p.display()
-            );
-        }
-        let listener = tokio::net::TcpListener::bind(addr)
-            .await
-            .with_context(|| format!("--listen {addr}: cannot bind"))?;
+        let token = match kept {
+            Some(t) => t,
+            None => {
+                let (token, generated) = serve_token(None, None, &db)?;
+                if let Some(p) = generated {
+                    eprintln!(
+                        "generated a token in {} (give it to workers with --token-file)",
+                        p.display()
+                    );
+                }
+                token
+            }
+        };
         let running = CoordinatorBuilder::new(store.clone(), prepared.loaded, policy)
             .token(token)
             .tls(tls)
