@@ -9,7 +9,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{root, run, run_in};
+use common::{listing, root, run, run_in};
 
 fn text(o: &[u8]) -> String {
     String::from_utf8_lossy(o).to_string()
@@ -36,15 +36,6 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-fn listing(d: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(d)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
-        .collect();
-    v.sort();
-    v
-}
-
 /// `wvbi serve FILE` in `dir` on a loopback port with a token, its output in files outside `dir`; a
 /// bounded wait (a serve that does not refuse would run until the campaign is done): killed after
 /// 120 s, which fails the test.
@@ -52,7 +43,14 @@ fn serve_in(dir: &Path, file: &str) -> std::process::Output {
     let logs = tempfile::tempdir().unwrap();
     let (out, err) = (logs.path().join("stdout"), logs.path().join("stderr"));
     let mut child = std::process::Command::new(common::wvbi())
-        .args(["serve", file, "--listen", "127.0.0.1:0", "--token", "t0ken"])
+        .args([
+            "serve",
+            file,
+            "--listen",
+            "127.0.0.1:0",
+            "--token",
+            "check-cli-test-token",
+        ])
         .current_dir(dir)
         .stdin(std::process::Stdio::null())
         .stdout(std::fs::File::create(&out).unwrap())

@@ -563,9 +563,11 @@ fn instance_id(s: &str) -> Result<Option<String>, ServiceError> {
 /// [`Auth::replace_named`] (SIGHUP) applies to the running server at once.
 #[derive(Clone)]
 pub struct Auth {
-    /// (credential name, expected `authorization` value).
-    expected: Arc<std::sync::RwLock<Vec<(String, Vec<u8>)>>>,
+    expected: Arc<std::sync::RwLock<Vec<Expected>>>,
 }
+
+/// A credential's name and the `authorization` value that presents it.
+type Expected = (String, Vec<u8>);
 
 fn bearer(token: &str) -> Vec<u8> {
     format!("{}{}", wvbi_proto::BEARER_PREFIX, token).into_bytes()
