@@ -132,7 +132,7 @@ fn run_and_serve_refuse_another_solver_version_unless_accepted() {
             "--listen",
             "127.0.0.1:0",
             "--token",
-            "t",
+            "solver-version-test-token",
         ],
     );
     for out in [&run, &serve] {
@@ -247,7 +247,7 @@ fn run_and_serve_refuse_another_solver_version_unless_accepted() {
             "--listen",
             "127.0.0.1:0",
             "--token",
-            "t",
+            "solver-version-test-token",
             "--linger",
             "0",
             "--accept-solver-change",

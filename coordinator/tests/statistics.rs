@@ -65,29 +65,20 @@ fn eta_g(job: &pb::Job) -> f64 {
     }
 }
 
-fn result(job: &pb::Job) -> pb::JobResult {
-    let m = Some(pb::Maximum {
-        value: eta_g(job),
-        time_s: 1.5,
-        x_m: 100.0,
-    });
-    pb::JobResult {
-        job_id: job.job_id,
-        attempt: job.attempt,
-        eta_o: m,
-        eta_s: m,
-        eta_y: m,
-        eta_g: m,
-        governing_mode: 1,
-        wall_time_ms: 5,
-        solver_version: wvbi_core::SOLVER_VERSION.into(),
-        steps: 10,
-        deck_eta_o: m,
-        deck_eta_s: m,
-        deck_eta_y: m,
-        deck_eta_g: m,
-        deck_governing_mode: 1,
-    }
+/// A result that passes the result rules with η_G = `eta_g(job)` in both readings, governed by
+/// side-slip.
+fn result(job: &pb::Job, rules: &wvbi_core::result_rules::ResultRules) -> pb::JobResult {
+    let v = eta_g(job);
+    let lane = job.scenario.as_ref().unwrap().lane;
+    let r = rules
+        .answer(
+            lane,
+            job.speed_m_s,
+            [v - 0.2, v, v - 0.1],
+            [v - 0.2, v, v - 0.1],
+        )
+        .unwrap();
+    wvbi_worker::result_message(job, &r, wvbi_core::SOLVER_VERSION.into())
 }
 
 /// A coordinator on `db` with the campaign of `records` records, run to its end by a hand-written
@@ -95,6 +86,7 @@ fn result(job: &pb::Job) -> pb::JobResult {
 async fn run_to_the_end(db: &Path, records: u64) -> u64 {
     let src = sources(records);
     let campaign = service::validate(&src).unwrap();
+    let rules = service::result_rules(&campaign).unwrap();
     let store = Arc::new(SqliteStore::open_coordinator(db).await.unwrap());
     let loaded = service::prepare(&*store, &src, &campaign, false)
         .await
@@ -140,7 +132,7 @@ async fn run_to_the_end(db: &Path, records: u64) -> u64 {
         }
         c.report_results(req(pb::ReportRequest {
             worker_id: worker,
-            results: jobs.iter().map(result).collect(),
+            results: jobs.iter().map(|j| result(j, &rules)).collect(),
             failures: vec![],
         }))
         .await

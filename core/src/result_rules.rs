@@ -195,22 +195,45 @@ impl ResultRules {
     /// crossing starts): what the benchmark's no-op workers send, so that `wvbi bench farm` measures the
     /// checks too. `None` for a lane the bridge does not have.
     pub fn plausible(&self, lane: u32, speed_m_s: f64) -> Option<Reported> {
+        self.answer(lane, speed_m_s, [0.5; 3], [0.5; 3])
+    }
+
+    /// A result with the given [η_o, η_s, η_y] over the whole crossing and over the deck, all at t = 0
+    /// where the crossing starts, η_G and its mode formed as the solver forms them, and the crossing's
+    /// step count: it passes the rules when the values do (finite, η_s, η_y ≥ 0, within the bound,
+    /// deck ≤ crossing). For tests and the benchmark's no-op workers. `None` for a lane the bridge
+    /// does not have.
+    pub fn answer(
+        &self,
+        lane: u32,
+        speed_m_s: f64,
+        crossing: [f64; 3],
+        deck: [f64; 3],
+    ) -> Option<Reported> {
         let span = self.spans.get(&lane)?;
-        let m = Some(Maximum {
-            value: 0.5,
-            time_s: 0.0,
-            x_m: span.deck_x(span.start_s),
-        });
-        let reading = Maxima {
-            eta_o: m,
-            eta_s: m,
-            eta_y: m,
-            eta_g: m,
-            governing: Some(AccidentMode::Overturning),
+        let x_m = span.deck_x(span.start_s);
+        let reading = |v: [f64; 3]| {
+            let m = |value| {
+                Some(Maximum {
+                    value,
+                    time_s: 0.0,
+                    x_m,
+                })
+            };
+            let mut r = Maxima {
+                eta_o: m(v[0]),
+                eta_s: m(v[1]),
+                eta_y: m(v[2]),
+                eta_g: None,
+                governing: None,
+            };
+            let (g, mode) = governing(&r);
+            (r.eta_g, r.governing) = (Some(g), Some(mode));
+            r
         };
         Some(Reported {
-            crossing: reading,
-            deck: reading,
+            crossing: reading(crossing),
+            deck: reading(deck),
             steps: span.steps(speed_m_s, self.dt_s) as u64,
         })
     }

@@ -71,10 +71,23 @@ struct Serve {
 }
 
 fn serve(dir: &Path, campaign: &Path, db: &str, listen: &str, token: &str) -> Serve {
+    serve_with(dir, campaign, db, listen, token, &[])
+}
+
+/// [`serve`] with more arguments.
+fn serve_with(
+    dir: &Path,
+    campaign: &Path,
+    db: &str,
+    listen: &str,
+    token: &str,
+    extra: &[&str],
+) -> Serve {
     let mut child = Command::new(wvbi())
         .args(["serve"])
         .arg(campaign)
         .args(["--listen", listen, "--db", db, "--token", token])
+        .args(extra)
         .current_dir(dir)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -506,4 +519,96 @@ fn a_malformed_campaign_is_refused_and_writes_nothing() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no such database"));
     assert!(!dir.join("none.sqlite").exists());
+}
+
+/// `serve --tokens-file`: each worker presents its own credential; SIGHUP after a name is removed
+/// refuses it from then on; `wvbi results --worker NAME` lists what that credential sent. A tokens file
+/// with a short token is refused before any file is written.
+#[test]
+fn per_worker_credentials_are_recorded_listed_and_revocable() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(2));
+    let tokens = dir.join("workers.tokens");
+    let (alpha, beta) = ("alpha-token-0123456789", "beta-token-0123456789");
+    std::fs::write(&tokens, "short abc\n").unwrap();
+    let shared = "shared-token-0123456789";
+    let out = run_in(
+        dir,
+        &[
+            "serve",
+            campaign.to_str().unwrap(),
+            "--listen",
+            "127.0.0.1:0",
+            "--db",
+            "c.sqlite",
+            "--token",
+            shared,
+            "--tokens-file",
+            tokens.to_str().unwrap(),
+        ],
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("workers.tokens:1: the token of `short` must be at least 16 bytes"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("c.sqlite").exists(),
+        "nothing written before refusing"
+    );
+
+    std::fs::write(
+        &tokens,
+        format!("# per worker\nalpha {alpha}\nbeta {beta}\n"),
+    )
+    .unwrap();
+    let mut s = serve_with(
+        dir,
+        &campaign,
+        "c.sqlite",
+        "127.0.0.1:0",
+        shared,
+        &["--tokens-file", tokens.to_str().unwrap()],
+    );
+    // Beta is revoked: its line removed, then SIGHUP.
+    std::fs::write(&tokens, format!("alpha {alpha}\n")).unwrap();
+    let pid = s.child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-HUP", &pid])
+        .status()
+        .unwrap()
+        .success());
+    std::thread::sleep(Duration::from_secs(1));
+    let mut w = worker(dir, &s.addr, beta);
+    assert_eq!(
+        wait_exit(&mut w, 30).code(),
+        Some(3),
+        "a revoked credential ends the worker as a rejected token does"
+    );
+    assert_eq!(done(dir, "c.sqlite"), 0);
+    // Alpha runs the campaign; serve exits once it is complete.
+    let mut w = worker(dir, &s.addr, alpha);
+    assert!(wait_exit(&mut s.child, 240).success());
+    assert!(wait_exit(&mut w, 60).success());
+    let all = ok(&run_in(dir, &["results", "--db", "c.sqlite", "--csv"]));
+    let mine = ok(&run_in(
+        dir,
+        &["results", "--db", "c.sqlite", "--csv", "--worker", "alpha"],
+    ));
+    assert!(all.lines().count() > 1);
+    assert_eq!(mine, all, "alpha sent every result");
+    for other in ["beta", "shared"] {
+        let out = run_in(
+            dir,
+            &["results", "--db", "c.sqlite", "--csv", "--worker", other],
+        );
+        assert_eq!(out.status.code(), Some(1), "--worker {other}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&format!("no results match --worker {other}")),
+            "{err}"
+        );
+    }
 }

@@ -422,15 +422,25 @@ fn noop_rules_of(sources: &wvbi_core::CampaignSources) -> Result<ResultRules, Fa
 /// ([`ResultRules::plausible`]), so that `wvbi bench farm` measures the coordinator's checks too.
 fn noop_result(job: &pb::Job, rules: Option<&ResultRules>) -> pb::JobResult {
     let lane = job.scenario.as_ref().map_or(0, |s| s.lane);
-    let r = rules.and_then(|r| r.plausible(lane, job.speed_m_s));
-    let (c, d, steps) = match &r {
-        Some(r) => (r.crossing, r.deck, r.steps),
-        None => (
-            wvbi_core::solver::Maxima::NONE,
-            wvbi_core::solver::Maxima::NONE,
-            0,
-        ),
+    let none = wvbi_core::result_rules::Reported {
+        crossing: wvbi_core::solver::Maxima::NONE,
+        deck: wvbi_core::solver::Maxima::NONE,
+        steps: 0,
     };
+    let r = rules
+        .and_then(|r| r.plausible(lane, job.speed_m_s))
+        .unwrap_or(none);
+    result_message(job, &r, Mode::BenchNoOp.solver_version())
+}
+
+/// The protocol message of a result in the solver's terms (wall time 0), for the no-op mode and for
+/// hand-written clients in tests.
+pub fn result_message(
+    job: &pb::Job,
+    r: &wvbi_core::result_rules::Reported,
+    solver_version: String,
+) -> pb::JobResult {
+    let (c, d) = (r.crossing, r.deck);
     pb::JobResult {
         job_id: job.job_id,
         attempt: job.attempt,
@@ -440,8 +450,8 @@ fn noop_result(job: &pb::Job, rules: Option<&ResultRules>) -> pb::JobResult {
         eta_g: pb_max(c.eta_g),
         governing_mode: pb_mode(c.governing),
         wall_time_ms: 0,
-        solver_version: Mode::BenchNoOp.solver_version(),
-        steps,
+        solver_version,
+        steps: r.steps,
         deck_eta_o: pb_max(d.eta_o),
         deck_eta_s: pb_max(d.eta_s),
         deck_eta_y: pb_max(d.eta_y),

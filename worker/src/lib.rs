@@ -9,7 +9,7 @@ mod error;
 pub mod exec;
 
 pub use cache::{ByteSize, LruCache};
-pub use client::{run, Config, Exit, Fatal, Mode, Stats};
+pub use client::{result_message, run, Config, Exit, Fatal, Mode, Stats};
 pub use error::WorkerError;
 pub use exec::{Executor, JobError, WorkJob};
 

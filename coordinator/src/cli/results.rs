@@ -46,6 +46,10 @@ pub struct ResultsArgs {
     /// (without it, --vc lists every decided V_c, also one decided from results of several versions).
     #[arg(long)]
     pub solver_version: Option<String>,
+    /// Only results sent by workers that registered with this credential: a name of `serve
+    /// --tokens-file`, or `shared` for the campaign's token (η per job only).
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["vc", "stats", "cwc", "probabilities", "protocol"])]
+    pub worker: Option<String>,
     /// V_c per (scenario, record) instead of η per job.
     #[arg(long, conflicts_with_all = ["stats", "cwc"])]
     pub vc: bool,
@@ -381,6 +385,7 @@ pub fn results(a: ResultsArgs) -> Result<()> {
         vehicle: a.vehicle,
         record: a.record,
         solver_version: a.solver_version,
+        credential: a.worker,
     };
     let format = Format::of(a.csv, a.json);
     // A bad protocol table is refused before anything is read or written.
@@ -522,6 +527,12 @@ pub fn results(a: ResultsArgs) -> Result<()> {
                 .iter()
                 .map(|r| result_row(r, assess))
                 .collect();
+            if let (Some(c), true) = (&filter.credential, rows.is_empty()) {
+                store.close().await;
+                anyhow::bail!(
+                    "no results match --worker {c}: no stored result was sent under credential                      `{c}` (`shared` is the campaign's token; other names come from serve                      --tokens-file)"
+                );
+            }
             if format == Format::Table {
                 let (columns, rows) = select(&RESULT_COLUMNS, rows, &RESULT_TABLE_COLUMNS);
                 emit(&columns, &rows, format);

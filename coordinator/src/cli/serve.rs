@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+use wvbi_coordinator::credentials::Credentials;
 use wvbi_coordinator::service::{self, CoordinatorBuilder, Tls};
 use wvbi_coordinator::store::{default_db, CampaignStore, SqliteStore};
 use wvbi_coordinator::token::{serve_token, token_path};
@@ -31,6 +32,11 @@ pub struct ServeArgs {
     /// A file whose first line is the token.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// Per-worker credentials accepted beside the shared token: one `NAME TOKEN` per line (names of
+    /// 0-9A-Za-z._-, tokens of at least 16 bytes; `#` comments). Re-read on SIGHUP: a removed name is
+    /// refused from then on. Workers record the name they registered with (docs/farm.md).
+    #[arg(long)]
+    pub tokens_file: Option<PathBuf>,
     /// PEM certificate chain for TLS.
     #[arg(long, requires = "tls_key")]
     pub tls_cert: Option<PathBuf>,
@@ -54,8 +60,7 @@ fn read_file(p: &Path, what: &str) -> Result<Vec<u8>> {
     std::fs::read(p).with_context(|| format!("{what} {}: cannot read", p.display()))
 }
 
-/// The shortest token `serve` accepts, bytes.
-pub const MIN_TOKEN_BYTES: usize = 16;
+use wvbi_coordinator::credentials::MIN_TOKEN_BYTES;
 
 /// The token of `serve` when one is given (`--token`, `--token-file`) or kept in `<db>.token`, read
 /// and checked (not empty, at least [`MIN_TOKEN_BYTES`]); `None`: one is to be generated.
@@ -88,6 +93,29 @@ fn given_token(a: &ServeArgs, db: &Path) -> Result<Option<String>> {
     Ok(Some(token))
 }
 
+/// SIGHUP: re-reads `--tokens-file` and puts its credentials in force at once; a file that no longer
+/// reads keeps the credentials in force (and says so).
+fn reread_credentials(file: Option<&Path>, auth: &service::Auth) {
+    let Some(f) = file else {
+        eprintln!("SIGHUP: no --tokens-file to re-read");
+        return;
+    };
+    match Credentials::read(f) {
+        Ok(c) => {
+            auth.replace_named(&c);
+            eprintln!(
+                "SIGHUP: re-read {}; credentials in force: {}",
+                f.display(),
+                auth.names().join(", ")
+            );
+        }
+        Err(e) => eprintln!(
+            "SIGHUP: {e}; the credentials in force stay: {}",
+            auth.names().join(", ")
+        ),
+    }
+}
+
 /// `wvbi serve`.
 pub fn serve(a: ServeArgs) -> Result<()> {
     let addr: SocketAddr = a.listen.parse().with_context(|| {
@@ -118,6 +146,10 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     // Every argument is checked before a file is created: the token given or kept (the database is
     // checked by the store before it takes its lock), the address by binding it.
     let kept = given_token(&a, &db)?;
+    let named = match &a.tokens_file {
+        Some(f) => Credentials::read(f)?,
+        None => Credentials::default(),
+    };
     runtime()?.block_on(async move {
         let listener = tokio::net::TcpListener::bind(addr)
             .await
@@ -141,6 +173,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         };
         let running = CoordinatorBuilder::new(store.clone(), prepared.loaded, policy)
             .token(token)
+            .credentials(named)
             .tls(tls)
             .start(listener)
             .await?;
@@ -154,12 +187,17 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         eprintln!("serving {} on {}", campaign.spec.name, running.addr);
         let mut finished = running.shared.finished.subscribe();
         let mut broken = running.shared.broken.subscribe();
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-        let reason = tokio::select! {
-            _ = finished.wait_for(|v| *v) => "complete",
-            _ = broken.changed() => "store failed",
-            _ = term.recv() => "terminated",
-            _ = tokio::signal::ctrl_c() => "interrupted",
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut term = signal(SignalKind::terminate())?;
+        let mut hup = signal(SignalKind::hangup())?;
+        let reason = loop {
+            tokio::select! {
+                _ = finished.wait_for(|v| *v) => break "complete",
+                _ = broken.changed() => break "store failed",
+                _ = term.recv() => break "terminated",
+                _ = tokio::signal::ctrl_c() => break "interrupted",
+                _ = hup.recv() => reread_credentials(a.tokens_file.as_deref(), &running.auth),
+            }
         };
         if reason == "complete" {
             // Let the workers learn that the campaign is complete before the server goes away: wait

@@ -587,7 +587,11 @@ impl CampaignStore for MemoryStore {
         for (id, (r, _)) in &t.results {
             let (_, chain, speed) = t.job(*id)?;
             let s = &t.scenarios[chain.scenario as usize];
-            if !f.matches(&s.row, chain.record) || !f.matches_version(&r.solver_version) {
+            let credential = t.workers.get(&r.worker_id).map(|w| w.0.credential.as_str());
+            if !f.matches(&s.row, chain.record)
+                || !f.matches_version(&r.solver_version)
+                || !f.matches_credential(credential)
+            {
                 continue;
             }
             out.push(ResultRecord {

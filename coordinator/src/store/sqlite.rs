@@ -544,9 +544,10 @@ impl CampaignStore for SqliteStore {
              r.wall_time_ms, r.solver_version, r.wind_seed, r.road_seed, \
              r.deck_eta_o, r.deck_eta_o_t_s, r.deck_eta_o_x_m, r.deck_eta_s, r.deck_eta_s_t_s, \
              r.deck_eta_s_x_m, r.deck_eta_y, r.deck_eta_y_t_s, r.deck_eta_y_x_m, r.deck_eta_g, \
-             r.deck_eta_g_t_s, r.deck_eta_g_x_m, r.deck_governing \
+             r.deck_eta_g_t_s, r.deck_eta_g_x_m, r.deck_governing, w.credential \
              FROM results r JOIN jobs j ON j.id = r.job_id JOIN chains c ON c.id = j.chain_id \
-             JOIN speeds sp ON sp.id = j.speed_id ORDER BY c.scenario_id, c.record, sp.value",
+             JOIN speeds sp ON sp.id = j.speed_id LEFT JOIN workers w ON w.id = r.worker_id \
+             ORDER BY c.scenario_id, c.record, sp.value",
         )
         .fetch_all(&self.pool)
         .await?;
@@ -556,7 +557,10 @@ impl CampaignStore for SqliteStore {
                 continue;
             };
             let record = r.get::<i64, _>(2) as u64;
-            if f.record.is_some_and(|x| x != record) || !f.matches_version(r.get(23)) {
+            if f.record.is_some_and(|x| x != record)
+                || !f.matches_version(r.get(23))
+                || !f.matches_credential(r.get::<Option<&str>, _>(39))
+            {
                 continue;
             }
             let mode = |i: usize| {
@@ -765,17 +769,7 @@ impl CampaignStore for SqliteStore {
         if let Some(task) = self.writer_task.lock().await.take() {
             let _ = task.await;
         }
-        // Closing the last connection checkpoints the write-ahead log into the database file. A
-        // connection returned to the pool while it was closing can be left idle in it (sqlx closes
-        // the idle ones it finds before waiting for the others): close again until none is left.
-        self.pool.close().await;
-        for _ in 0..200 {
-            if self.pool.size() == 0 {
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
-            self.pool.close().await;
-        }
+        close_pool(&self.pool).await;
         if self.coordinator {
             sqlite_open::leave_in_rollback_mode(&self.path).await;
         }
@@ -894,6 +888,21 @@ impl CampaignStore for SqliteStore {
     }
 }
 
+/// Closes every connection of a pool. Closing the last connection checkpoints the write-ahead log
+/// into the database file. A connection returned to the pool while it was closing can be left idle in
+/// it (sqlx closes the idle ones it finds before waiting for the others): close again until none is
+/// left (at most 2 s).
+pub(super) async fn close_pool(pool: &SqlitePool) {
+    pool.close().await;
+    for _ in 0..200 {
+        if pool.size() == 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+        pool.close().await;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -934,7 +943,7 @@ mod tests {
         ] {
             sqlx::query(sql).execute(&pool).await.unwrap();
         }
-        pool.close().await;
+        close_pool(&pool).await;
         let bytes = std::fs::read(&db).unwrap();
 
         let s = SqliteStore::open_reader(&db).await.unwrap();

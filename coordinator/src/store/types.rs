@@ -362,6 +362,10 @@ pub struct Filter {
     /// Results of this solver version only; for critical speeds, the chains whose every stored
     /// result is of this version.
     pub solver_version: Option<String>,
+    /// Results sent by workers that registered with this credential (`shared`: the campaign's token;
+    /// otherwise a name of `serve --tokens-file`). Only the result listing ([`CampaignStore::results`])
+    /// applies it.
+    pub credential: Option<String>,
 }
 
 impl Filter {
@@ -372,6 +376,11 @@ impl Filter {
             && self.gust.is_none_or(|g| (s.u3s - g).abs() < 1e-6)
             && self.vehicle.as_ref().is_none_or(|v| &s.vehicle == v)
             && self.record.is_none_or(|r| record == r)
+    }
+
+    /// Whether a result sent under credential `c` (`None`: its worker is not stored) passes.
+    pub fn matches_credential(&self, c: Option<&str>) -> bool {
+        self.credential.as_deref().is_none_or(|x| Some(x) == c)
     }
 
     /// Whether a result of solver version `v` passes the filter.
