@@ -85,6 +85,10 @@ fn result(job: &pb::Job, eta_g: f64) -> pb::JobResult {
 }
 
 async fn register(c: &mut CoordinatorClient<Channel>) -> u64 {
+    register_with(c, TOKEN).await
+}
+
+async fn register_with(c: &mut CoordinatorClient<Channel>, token: &str) -> u64 {
     c.register(req(
         pb::RegisterRequest {
             worker_name: "t".into(),
@@ -92,7 +96,7 @@ async fn register(c: &mut CoordinatorClient<Channel>) -> u64 {
             solver_version: wvbi_core::SOLVER_VERSION.into(),
             ..Default::default()
         },
-        TOKEN,
+        token,
     ))
     .await
     .unwrap()
@@ -101,13 +105,22 @@ async fn register(c: &mut CoordinatorClient<Channel>) -> u64 {
 }
 
 async fn lease(c: &mut CoordinatorClient<Channel>, worker: u64, n: u32) -> Vec<pb::Job> {
+    lease_with(c, TOKEN, worker, n).await
+}
+
+async fn lease_with(
+    c: &mut CoordinatorClient<Channel>,
+    token: &str,
+    worker: u64,
+    n: u32,
+) -> Vec<pb::Job> {
     c.lease_jobs(req(
         pb::LeaseRequest {
             worker_id: worker,
             max_jobs: n,
             held_wind_records: vec![],
         },
-        TOKEN,
+        token,
     ))
     .await
     .unwrap()
@@ -968,6 +981,159 @@ async fn a_worker_keeps_its_identity_and_its_jobs_across_restarts() {
     // w1's result of a is accepted; its late result of b too (its lease of b ended without one).
     let r = report(&mut c, w1, vec![result(a, 0.4), result(b, 0.4)], vec![]).await;
     assert_eq!((r.accepted, r.rejected_job_ids.len()), (2, 0), "{r:?}");
+    running.stop().await.unwrap();
+    store.close().await;
+}
+
+/// `wvbi retry --from-worker` on a running coordinator: the results a credential sent (here false
+/// ones: a false safe rung and a false accident) move to the audit table, their ladders reopen from the
+/// superseded rung, and the V_c set follows the honest results that replace them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_running_coordinator_supersedes_a_credentials_results_and_reopens_their_ladders() {
+    const MALLORY: &str = "mallory-token-0123456789";
+    let tmp = tempfile::tempdir().unwrap();
+    let db = tmp.path().join("s.wvbi.sqlite");
+    let src = sources();
+    let campaign = service::validate(&src).unwrap();
+    let store = Arc::new(SqliteStore::open_coordinator(&db).await.unwrap());
+    let loaded = service::prepare(&*store, &src, &campaign, false)
+        .await
+        .unwrap()
+        .loaded;
+    let named = wvbi_coordinator::credentials::Credentials::parse(
+        std::path::Path::new("t.tokens"),
+        &format!("mallory {MALLORY}\n"),
+    )
+    .unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let running = CoordinatorBuilder::new(store.clone(), loaded, service::policy_of(&campaign))
+        .token(TOKEN)
+        .credentials(named)
+        .start(listener)
+        .await
+        .unwrap();
+    let mut c = CoordinatorClient::connect(format!("http://{}", running.addr))
+        .await
+        .unwrap();
+    let mallory = register_with(&mut c, MALLORY).await;
+    let honest = register(&mut c).await;
+    // Mallory takes rung 0 of both records: record 0 is really an accident (η_G = 1.5), record 1 is
+    // really safe (0.3); it reports the opposite.
+    let jobs = lease_with(&mut c, MALLORY, mallory, 10).await;
+    assert_eq!(jobs.len(), 2);
+    let truth = |j: &pb::Job| match (j.record, j.speed_kmh.round() as i64) {
+        (0, 32) => 1.5,
+        (0, _) => 0.4,
+        (_, 32) => 0.3,
+        (_, 48) => 0.6,
+        _ => 1.2,
+    };
+    let lies: Vec<pb::JobResult> = jobs
+        .iter()
+        .map(|j| result(j, if j.record == 0 { 0.2 } else { 1.4 }))
+        .collect();
+    let mut m = c.clone();
+    let r = m
+        .report_results(req(
+            pb::ReportRequest {
+                worker_id: mallory,
+                results: lies,
+                failures: vec![],
+            },
+            MALLORY,
+        ))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(r.accepted, 2, "{r:?}");
+    // The honest worker climbs record 0 past the false safe rung; record 1 stopped at the false
+    // accident.
+    loop {
+        let jobs = lease(&mut c, honest, 10).await;
+        if jobs.is_empty() {
+            break;
+        }
+        let rs = jobs.iter().map(|j| result(j, truth(j))).collect();
+        report(&mut c, honest, rs, vec![]).await;
+    }
+    let vc = |store: Arc<SqliteStore>| async move {
+        store.sync().await.unwrap();
+        let rows: Vec<(i64, f64, bool)> = sqlx::query_as(
+            "SELECT c.record, v.vc_speed, v.censored FROM critical_speeds v \
+             JOIN chains c ON c.id = v.chain_id ORDER BY c.record",
+        )
+        .fetch_all(store.pool())
+        .await
+        .unwrap();
+        rows
+    };
+    assert_eq!(
+        vc(store.clone()).await,
+        [(0, 40.0, true), (1, 0.0, false)],
+        "the lies decide both ladders"
+    );
+
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wvbi"))
+        .args(["retry", "--from-worker", "mallory", "--db"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains(
+            "the running coordinator superseded them: 2 results sent under credential `mallory` \
+             superseded (kept in superseded_results), 2 ladders reopened; workers"
+        ) && text.contains("are still connected"),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        vc(store.clone()).await,
+        [],
+        "both ladders are undecided again"
+    );
+    // The honest worker runs the superseded rungs and what the reopened ladder of record 1 needs.
+    let mut ran = Vec::new();
+    loop {
+        let jobs = lease(&mut c, honest, 10).await;
+        if jobs.is_empty() {
+            break;
+        }
+        ran.extend(
+            jobs.iter()
+                .map(|j| (j.record, j.speed_kmh.round() as i64, j.attempt)),
+        );
+        let rs = jobs.iter().map(|j| result(j, truth(j))).collect();
+        report(&mut c, honest, rs, vec![]).await;
+    }
+    ran.sort_unstable();
+    assert_eq!(ran, [(0, 32, 1), (1, 32, 1), (1, 48, 1), (1, 64, 1)]);
+    assert_eq!(
+        vc(store.clone()).await,
+        [(0, 0.0, false), (1, 30.0, false)],
+        "V_c from the honest results"
+    );
+    let pool = store.pool();
+    let audit: Vec<(i64, f64, String)> = sqlx::query_as(
+        "SELECT s.job_id, s.deck_eta_g, s.credential FROM superseded_results s ORDER BY s.job_id",
+    )
+    .fetch_all(pool)
+    .await
+    .unwrap();
+    assert_eq!(audit.len(), 2);
+    assert!(audit.iter().all(|a| a.2 == "mallory"));
+    let mut lied: Vec<f64> = audit.iter().map(|a| a.1).collect();
+    lied.sort_by(f64::total_cmp);
+    assert_eq!(lied, [0.2, 1.4], "the audit keeps what was sent");
+    let from: Vec<(i64,)> = sqlx::query_as("SELECT DISTINCT worker_id FROM results")
+        .fetch_all(pool)
+        .await
+        .unwrap();
+    assert_eq!(
+        from,
+        [(honest as i64,)],
+        "every current result is the honest one"
+    );
     running.stop().await.unwrap();
     store.close().await;
 }

@@ -611,4 +611,74 @@ fn per_worker_credentials_are_recorded_listed_and_revocable() {
             "{err}"
         );
     }
+
+    // `retry --from-worker`: beta sent nothing, so there is nothing to supersede and nothing is asked.
+    let out = run_in(dir, &["retry", "--from-worker", "beta", "--db", "c.sqlite"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no stored result was sent under credential `beta`"),
+        "{err}"
+    );
+    // Alpha's results can no longer be trusted: supersede them, revoke alpha, let beta run them again.
+    let n = all.lines().count() - 1;
+    let vc = |dir: &Path| {
+        ok(&run_in(
+            dir,
+            &["results", "--db", "c.sqlite", "--vc", "--csv"],
+        ))
+    };
+    let vc_before = vc(dir);
+    let stats_before = ok(&run_in(dir, &["results", "--db", "c.sqlite", "--stats"]));
+    let asked = ok(&run_in(
+        dir,
+        &["retry", "--from-worker", "alpha", "--db", "c.sqlite"],
+    ));
+    assert!(
+        asked.contains(&format!(
+            "{n} results sent under credential `alpha` will be superseded and run again when a \
+             coordinator next runs"
+        )),
+        "{asked}"
+    );
+    std::fs::write(&tokens, format!("beta {beta}\n")).unwrap();
+    let mut s = serve_with(
+        dir,
+        &campaign,
+        "c.sqlite",
+        "127.0.0.1:0",
+        shared,
+        &["--tokens-file", tokens.to_str().unwrap()],
+    );
+    let mut w = worker(dir, &s.addr, beta);
+    assert!(wait_exit(&mut s.child, 240).success());
+    assert!(wait_exit(&mut w, 60).success());
+    let after = ok(&run_in(dir, &["results", "--db", "c.sqlite", "--csv"]));
+    let theirs = ok(&run_in(
+        dir,
+        &["results", "--db", "c.sqlite", "--csv", "--worker", "beta"],
+    ));
+    assert_eq!(theirs, after, "beta sent every current result");
+    assert_eq!(
+        physics_rows(&after),
+        physics_rows(&all),
+        "the same jobs ran again to the same values"
+    );
+    assert_eq!(vc(dir), vc_before, "the V_c sets follow the new results");
+    assert_eq!(
+        ok(&run_in(dir, &["results", "--db", "c.sqlite", "--stats"])),
+        stats_before
+    );
+    let out = run_in(
+        dir,
+        &["results", "--db", "c.sqlite", "--csv", "--worker", "alpha"],
+    );
+    assert_eq!(out.status.code(), Some(1), "alpha has no current result");
+    let st = status(dir, "c.sqlite");
+    assert_eq!(st["superseded_results"].as_u64(), Some(n as u64), "{st}");
+    let text = ok(&run_in(dir, &["status", "--db", "c.sqlite"]));
+    assert!(
+        text.contains(&format!("superseded results: {n}")) && text.contains("credential beta"),
+        "{text}"
+    );
 }

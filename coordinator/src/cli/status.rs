@@ -194,14 +194,21 @@ fn text(db: &Path, s: &Status) -> String {
             v.join(", ")
         );
     }
+    if s.superseded_results > 0 {
+        p!(
+            "  superseded results: {} (by `wvbi retry --from-worker`; kept in the table superseded_results)",
+            s.superseded_results
+        );
+    }
     p!("  workers: {}", s.workers.len());
     for w in &s.workers {
         p!(
-            "    #{} {} on {} ({}, solver version {}): {}, last seen {:.0} s ago",
+            "    #{} {} on {} ({}, credential {}, solver version {}): {}, last seen {:.0} s ago",
             w.id,
             w.name,
             w.hostname,
             super::progress::count(w.threads as u64, "thread", "threads"),
+            w.credential,
             w.solver_version,
             super::progress::count(w.results, "result", "results"),
             w.last_seen_s_ago

@@ -275,6 +275,20 @@ impl Scheduler {
         self.adaptive = Some(a);
     }
 
+    /// Record `record` of scenario `sc` lost its V_c (its results were superseded): the decided prefix
+    /// the estimates use ends before it, until it is decided again. Records already released stay
+    /// released.
+    pub(super) fn adaptive_forget(&mut self, sc: u32, record: u64) {
+        let Some(a) = self.adaptive.as_mut() else {
+            return;
+        };
+        if let Some(p) = a.prefix.get_mut(sc as usize) {
+            if (record as usize) < p.len() {
+                p.truncate(record as usize);
+            }
+        }
+    }
+
     /// Releases a held chain: its lowest rung, or every rung without early stopping.
     fn release_chain(&mut self, chain: u32) {
         for sp in 0..self.speeds {

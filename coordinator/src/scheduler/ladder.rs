@@ -35,6 +35,46 @@ impl Scheduler {
         ReportOutcome::Accepted
     }
 
+    /// The results of `jobs` were superseded (`wvbi retry --from-worker`, docs/farm.md): each of them
+    /// runs again as a new job (its attempts start from 0), and its chain's ladder reopens from its
+    /// lowest superseded rung. With early stopping, higher rungs that were skipped wait again (the
+    /// superseded result may have been a false accident) and the lowest unknown rung is released;
+    /// results of other workers stay, since a result depends only on its job. V_c is undecided until
+    /// the ladder is decided anew. Jobs that are not done are left alone. Returns the chains reopened,
+    /// ascending.
+    pub fn supersede(&mut self, jobs: &[JobKey]) -> Vec<u32> {
+        let mut lowest: std::collections::BTreeMap<u32, u16> = Default::default();
+        for &k in jobs {
+            if !matches!(self.job(k), Some(JobState::Done { .. })) {
+                continue;
+            }
+            self.restored_attempts.remove(&k);
+            self.ended.remove(&k);
+            if self.policy.stop_at_first_accident {
+                self.set(k, JobState::Waiting);
+            } else {
+                self.set(k, JobState::Ready { attempts: 0 });
+                self.push_ready(k);
+            }
+            let r = lowest.entry(k.chain).or_insert(k.speed);
+            *r = (*r).min(k.speed);
+        }
+        for (&chain, &from) in &lowest {
+            if self.policy.stop_at_first_accident {
+                for sp in from + 1..self.speeds {
+                    let k = JobKey { chain, speed: sp };
+                    if let Some(JobState::Skipped) = self.job(k) {
+                        self.set(k, JobState::Waiting);
+                    }
+                }
+            }
+            let (sc, record) = self.chains[chain as usize];
+            self.adaptive_forget(sc, record);
+            self.advance_ladder(chain);
+        }
+        lowest.into_keys().collect()
+    }
+
     /// Releases the next rung after a safe result, stops the ladder at an accident, and records V_c.
     pub(super) fn advance_ladder(&mut self, chain: u32) {
         let n = self.speeds;
@@ -181,6 +221,83 @@ mod tests {
         assert_eq!(t.critical_speed(0), None, "rung 1 is still unknown");
         t.complete(l[1].job, 0.9);
         assert_eq!(t.critical_speed(0), Some(CriticalSpeed::Found(Some(1))));
+    }
+
+    /// Runs chain 0's ladder with the given η_G per rung (one rung per lease, early stopping).
+    fn climb(s: &mut Scheduler, etas: &[f64]) {
+        for e in etas {
+            let l = s.lease(1, 0, 10, &none());
+            assert_eq!(l.len(), 1);
+            assert_eq!(s.complete(l[0].job, *e), ReportOutcome::Accepted);
+        }
+    }
+
+    fn state(s: &Scheduler, speed: u16) -> StateKind {
+        s.state(JobKey { chain: 0, speed }).unwrap().kind()
+    }
+
+    #[test]
+    fn a_superseded_safe_result_reopens_its_ladder_from_that_rung() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 5);
+        climb(&mut s, &[0.2, 0.5, 1.3]);
+        assert_eq!(s.critical_speed(0), Some(CriticalSpeed::Found(Some(1))));
+        // Rung 1's result was false: it runs again, rungs 3 and 4 wait, rung 2's result stays.
+        assert_eq!(s.supersede(&[JobKey { chain: 0, speed: 1 }]), vec![0]);
+        assert_eq!(s.critical_speed(0), None);
+        let kinds: Vec<StateKind> = (0..5).map(|sp| state(&s, sp)).collect();
+        use StateKind::*;
+        assert_eq!(kinds, [Done, Ready, Done, Waiting, Waiting]);
+        assert!(!s.finished());
+        // Run again, rung 1 is the first accident: V_c drops to rung 0, the rungs above are skipped.
+        let l = s.lease(1, 0, 10, &none());
+        assert_eq!(l.len(), 1);
+        assert_eq!(
+            (l[0].job.speed, l[0].attempt),
+            (1, 1),
+            "a new job: attempt 1"
+        );
+        s.complete(l[0].job, 1.1);
+        assert_eq!(s.critical_speed(0), Some(CriticalSpeed::Found(Some(0))));
+        let kinds: Vec<StateKind> = (0..5).map(|sp| state(&s, sp)).collect();
+        assert_eq!(kinds, [Done, Done, Done, Skipped, Skipped]);
+        assert!(s.finished());
+    }
+
+    #[test]
+    fn a_superseded_accident_lets_the_ladder_climb_past_it() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 4);
+        climb(&mut s, &[0.2, 1.5]);
+        assert_eq!(s.critical_speed(0), Some(CriticalSpeed::Found(Some(0))));
+        // Superseding rung 0 too reopens from rung 0: only rung 0 is released.
+        let jobs = [JobKey { chain: 0, speed: 1 }, JobKey { chain: 0, speed: 0 }];
+        assert_eq!(s.supersede(&jobs), vec![0]);
+        use StateKind::*;
+        let kinds: Vec<StateKind> = (0..4).map(|sp| state(&s, sp)).collect();
+        assert_eq!(kinds, [Ready, Waiting, Waiting, Waiting]);
+        climb(&mut s, &[0.2, 0.3, 0.4, 0.5]);
+        assert_eq!(s.critical_speed(0), Some(CriticalSpeed::Censored));
+        // A job that is not done is left alone.
+        assert!(s.supersede(&[JobKey { chain: 0, speed: 7 }]).is_empty());
+    }
+
+    #[test]
+    fn without_early_stopping_superseded_jobs_are_ready_again() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 3);
+        let l = s.lease(1, 0, 10, &none());
+        for (j, e) in l.iter().zip([0.1, 0.9, 1.2]) {
+            s.complete(j.job, e);
+        }
+        assert_eq!(s.critical_speed(0), Some(CriticalSpeed::Found(Some(1))));
+        s.supersede(&[JobKey { chain: 0, speed: 2 }]);
+        assert_eq!(
+            s.state(JobKey { chain: 0, speed: 2 }),
+            Some(&JobState::Ready { attempts: 0 })
+        );
+        assert_eq!(s.critical_speed(0), None);
+        let l = s.lease(1, 0, 10, &none());
+        assert_eq!(l.len(), 1);
+        s.complete(l[0].job, 0.4);
+        assert_eq!(s.critical_speed(0), Some(CriticalSpeed::Censored));
     }
 
     #[test]

@@ -87,7 +87,8 @@ impl Shared {
         self.committed(fut).await
     }
 
-    /// Handles the requests other processes left in the store (`wvbi retry --failed`).
+    /// Handles the requests other processes left in the store (`wvbi retry --failed`, `wvbi retry
+    /// --from-worker`).
     pub async fn handle_requests(&self) -> Result<(), Status> {
         let reqs = self
             .store
@@ -97,6 +98,19 @@ impl Shared {
         if reqs.is_empty() {
             return Ok(());
         }
+        // Which stored results each credential sent, read before the lock: results committed later
+        // (also ones accepted but not yet committed) are not superseded by this request.
+        let mut under = std::collections::HashMap::new();
+        for r in &reqs {
+            if let store::RequestKind::SupersedeCredential(c) = &r.kind {
+                let jobs = self
+                    .store
+                    .results_under_credential(c)
+                    .await
+                    .map_err(ServiceError::Store)?;
+                under.insert(r.id, jobs);
+            }
+        }
         let fut = {
             let mut f = self.lock();
             let mut w = WriteSet::default();
@@ -104,6 +118,10 @@ impl Shared {
                 let outcome = match &r.kind {
                     store::RequestKind::RetryFailed => {
                         format!("{} jobs back in the queue", f.sched.retry_failed())
+                    }
+                    store::RequestKind::SupersedeCredential(c) => {
+                        let jobs = under.remove(&r.id).unwrap_or_default();
+                        supersede(&mut f, &mut w, r.id, c, &jobs, now_ms())
                     }
                     store::RequestKind::Unknown(other) => format!("unknown request `{other}`"),
                 };
@@ -473,4 +491,57 @@ async fn serve(
         })
         .await
         .map_err(|e| transport("gRPC server", e))
+}
+
+/// Supersedes the stored results of `jobs` (those a worker registered with `credential` sent; request
+/// `request`): moves them to the audit table, runs the jobs again and reopens their ladders
+/// (docs/farm.md, "Superseding a worker's results"). Returns the request's outcome.
+fn supersede(
+    f: &mut Farm,
+    w: &mut WriteSet,
+    request: i64,
+    credential: &str,
+    jobs: &[u64],
+    now: Millis,
+) -> String {
+    use crate::scheduler::{JobKey, JobState, StateKind};
+    let keys: Vec<(u64, JobKey)> = jobs
+        .iter()
+        .filter_map(|&id| Some((id, f.key(id)?)))
+        .filter(|(_, k)| f.sched.state(*k).map(JobState::kind) == Some(StateKind::Done))
+        .collect();
+    let reopened = f
+        .sched
+        .supersede(&keys.iter().map(|(_, k)| *k).collect::<Vec<_>>());
+    for &(id, k) in &keys {
+        f.set_mode(k, None);
+        w.superseded.push(store::SupersededResult {
+            job_id: id,
+            request_id: request,
+            credential: credential.to_string(),
+        });
+    }
+    // Workers under the credential that were seen within a minute can still send results.
+    let mut live: Vec<u64> = f
+        .workers
+        .iter()
+        .filter(|(_, i)| i.credential == credential && now - i.last_seen < 60_000)
+        .map(|(id, _)| *id)
+        .collect();
+    live.sort_unstable();
+    let mut out = format!(
+        "{} results sent under credential `{credential}` superseded (kept in superseded_results), \
+         {} ladders reopened",
+        keys.len(),
+        reopened.len()
+    );
+    if !live.is_empty() {
+        let ids: Vec<String> = live.iter().map(u64::to_string).collect();
+        out.push_str(&format!(
+            "; workers {} of this credential are still connected: remove `{credential}` from \
+             --tokens-file and send the coordinator SIGHUP, or they can send more",
+            ids.join(", ")
+        ));
+    }
+    out
 }

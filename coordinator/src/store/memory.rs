@@ -35,6 +35,7 @@ struct MemSpeed {
 #[derive(Debug, Clone)]
 struct MemRequest {
     kind: String,
+    argument: Option<String>,
     done: Option<String>,
 }
 
@@ -54,6 +55,8 @@ struct Tables {
     /// By id: the worker, when it was last seen, its results.
     workers: BTreeMap<u64, (WorkerRow, i64, u64)>,
     requests: Vec<MemRequest>,
+    /// Superseded results, in the order superseded: (result, when reported, request id, credential).
+    superseded: Vec<(ResultRow, i64, i64, String)>,
     /// Set when a write set failed: every later commit fails too, as in the SQLite store.
     broken: Option<String>,
     /// Stored bootstrap curves by scenario id.
@@ -154,6 +157,12 @@ impl Tables {
             self.workers
                 .insert(wr.id, (wr.clone(), registered, results));
         }
+        for x in &w.superseded {
+            if let Some((r, at)) = self.results.remove(&x.job_id) {
+                self.superseded
+                    .push((r, at, x.request_id, x.credential.clone()));
+            }
+        }
         for u in &w.jobs {
             let j = &mut self.jobs[(u.id - 1) as usize];
             j.status = u.status;
@@ -194,6 +203,19 @@ impl Tables {
                 r.done = Some(outcome.clone());
             }
         }
+    }
+
+    /// Jobs whose result was sent by a worker registered with `credential`, by id.
+    fn results_under(&self, credential: &str) -> Vec<u64> {
+        self.results
+            .iter()
+            .filter(|(_, (r, _))| {
+                self.workers
+                    .get(&r.worker_id)
+                    .is_some_and(|w| w.0.credential == credential)
+            })
+            .map(|(id, _)| *id)
+            .collect()
     }
 
     fn add_campaign(&mut self, src: &CampaignSources, campaign: &Campaign, ex: &Expanded) {
@@ -437,11 +459,12 @@ impl Tables {
                 hostname: w.hostname.clone(),
                 threads: w.threads,
                 solver_version: w.solver_version.clone(),
+                credential: w.credential.clone(),
                 last_seen_s_ago: (now - seen) as f64 / 1000.0,
                 results: *results,
             })
             .collect();
-        Ok(Status::new(
+        let mut status = Status::new(
             campaign.clone(),
             hash.clone(),
             self.counts(),
@@ -449,7 +472,9 @@ impl Tables {
             scenarios,
             workers,
             self.solver_versions(),
-        ))
+        );
+        status.superseded_results = self.superseded.len() as u64;
+        Ok(status)
     }
 
     fn solver_versions(&self) -> Vec<VersionCount> {
@@ -532,9 +557,34 @@ impl CampaignStore for MemoryStore {
             .filter(|(_, r)| r.done.is_none())
             .map(|(i, r)| StoreRequest {
                 id: i as i64 + 1,
-                kind: RequestKind::parse(&r.kind),
+                kind: RequestKind::parse(&r.kind, r.argument.as_deref()),
             })
             .collect())
+    }
+
+    async fn request_supersede(
+        &self,
+        credential: &str,
+    ) -> Result<Option<SupersedeRequest>, StoreError> {
+        let mut t = self.lock();
+        let results = t.results_under(credential).len() as u64;
+        if results == 0 {
+            return Ok(None);
+        }
+        let kind = RequestKind::SupersedeCredential(credential.to_string());
+        t.requests.push(MemRequest {
+            kind: kind.as_str().to_string(),
+            argument: Some(credential.to_string()),
+            done: None,
+        });
+        Ok(Some(SupersedeRequest {
+            id: t.requests.len() as i64,
+            results,
+        }))
+    }
+
+    async fn results_under_credential(&self, credential: &str) -> Result<Vec<u64>, StoreError> {
+        Ok(self.lock().results_under(credential))
     }
 
     async fn request_retry_failed(&self) -> Result<Option<RetryRequest>, StoreError> {
@@ -545,6 +595,7 @@ impl CampaignStore for MemoryStore {
         }
         t.requests.push(MemRequest {
             kind: RequestKind::RetryFailed.as_str().to_string(),
+            argument: None,
             done: None,
         });
         Ok(Some(RetryRequest {

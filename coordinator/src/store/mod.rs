@@ -85,6 +85,16 @@ pub trait CampaignStore: Send + Sync + 'static {
     /// Records a request to put every failed job back in the queue. `None`: no job is failed.
     async fn request_retry_failed(&self) -> Result<Option<RetryRequest>, StoreError>;
 
+    /// Records a request to supersede every stored result sent under `credential` (`wvbi retry
+    /// --from-worker`). `None`: no stored result was sent under it.
+    async fn request_supersede(
+        &self,
+        credential: &str,
+    ) -> Result<Option<SupersedeRequest>, StoreError>;
+
+    /// The jobs whose stored result was sent by a worker registered with `credential`, by id.
+    async fn results_under_credential(&self, credential: &str) -> Result<Vec<u64>, StoreError>;
+
     /// The outcome of a request, once a coordinator handled it.
     async fn request_outcome(&self, id: i64) -> Result<Option<String>, StoreError>;
 

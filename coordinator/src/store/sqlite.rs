@@ -450,17 +450,58 @@ impl CampaignStore for SqliteStore {
     }
 
     async fn open_requests(&self) -> Result<Vec<StoreRequest>, StoreError> {
-        let rows: Vec<(i64, String)> =
-            sqlx::query_as("SELECT id, kind FROM requests WHERE done_ms IS NULL ORDER BY id")
-                .fetch_all(&self.pool)
-                .await?;
+        let rows: Vec<(i64, String, Option<String>)> = sqlx::query_as(
+            "SELECT id, kind, argument FROM requests WHERE done_ms IS NULL ORDER BY id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
         Ok(rows
             .into_iter()
-            .map(|(id, kind)| StoreRequest {
+            .map(|(id, kind, argument)| StoreRequest {
                 id,
-                kind: RequestKind::parse(&kind),
+                kind: RequestKind::parse(&kind, argument.as_deref()),
             })
             .collect())
+    }
+
+    async fn request_supersede(
+        &self,
+        credential: &str,
+    ) -> Result<Option<SupersedeRequest>, StoreError> {
+        let n: i64 = sqlx::query_scalar(
+            "SELECT count(*) FROM results r JOIN workers w ON w.id = r.worker_id \
+             WHERE w.credential = ?",
+        )
+        .bind(credential)
+        .fetch_one(&self.pool)
+        .await?;
+        if n == 0 {
+            return Ok(None);
+        }
+        let kind = RequestKind::SupersedeCredential(credential.to_string());
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO requests (kind, argument, created_ms) VALUES (?, ?, ?) RETURNING id",
+        )
+        .bind(kind.as_str())
+        .bind(credential)
+        .bind(now_ms())
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(Some(SupersedeRequest {
+            id,
+            results: n as u64,
+        }))
+    }
+
+    async fn results_under_credential(&self, credential: &str) -> Result<Vec<u64>, StoreError> {
+        let ids: Vec<i64> = sqlx::query_scalar(
+            "SELECT r.job_id FROM results r JOIN workers w ON w.id = r.worker_id \
+             WHERE w.credential = ? ORDER BY r.job_id",
+        )
+        .bind(credential)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(ids.into_iter().map(|i| i as u64).collect())
     }
 
     async fn request_retry_failed(&self) -> Result<Option<RetryRequest>, StoreError> {

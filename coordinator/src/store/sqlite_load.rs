@@ -237,7 +237,8 @@ pub(super) async fn status(s: &SqliteStore, now: i64) -> Result<Status, StoreErr
         })
         .collect();
     let rows = sqlx::query(
-        "SELECT id, name, hostname, threads, solver_version, last_seen_ms, results FROM workers ORDER BY id",
+        "SELECT id, name, hostname, threads, solver_version, last_seen_ms, results, credential FROM workers \
+         ORDER BY id",
     )
     .fetch_all(s.pool())
     .await?;
@@ -251,10 +252,14 @@ pub(super) async fn status(s: &SqliteStore, now: i64) -> Result<Status, StoreErr
             solver_version: r.get(4),
             last_seen_s_ago: (now - r.get::<i64, _>(5)) as f64 / 1000.0,
             results: r.get::<i64, _>(6) as u64,
+            credential: r.get(7),
         })
         .collect();
     let versions = s.solver_versions().await?;
-    Ok(Status::new(
-        campaign, hash, jobs, rate, scenarios, workers, versions,
-    ))
+    let superseded: i64 = sqlx::query_scalar("SELECT count(*) FROM superseded_results")
+        .fetch_one(s.pool())
+        .await?;
+    let mut status = Status::new(campaign, hash, jobs, rate, scenarios, workers, versions);
+    status.superseded_results = superseded as u64;
+    Ok(status)
 }

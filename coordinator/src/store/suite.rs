@@ -545,6 +545,88 @@ pub(super) async fn requests_round_trip(s: &dyn CampaignStore) {
     );
 }
 
+/// Superseding a credential's results: the request is recorded only when the credential sent a
+/// stored result; the write moves exactly those results out of `results` (counted in the status), and
+/// the job can then take a new result.
+pub(super) async fn supersedes_a_credentials_results(s: &dyn CampaignStore) {
+    applied(s, 2).await;
+    let mut w2 = worker(2);
+    w2.credential = "mallory".into();
+    w2.instance_id = Some("instance-of-w2".into());
+    s.commit(WriteSet {
+        workers: vec![worker(1), w2],
+        jobs: (1..=3).map(|id| update(id, StateKind::Done)).collect(),
+        results: vec![result(1, 0.5, 1), result(2, 0.7, 2), result(3, 1.5, 2)],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    assert_eq!(s.request_supersede("nobody").await.expect("request"), None);
+    assert_eq!(
+        s.results_under_credential("mallory").await.expect("under"),
+        [2, 3]
+    );
+    assert_eq!(
+        s.results_under_credential("shared").await.expect("under"),
+        [1]
+    );
+    let r = s
+        .request_supersede("mallory")
+        .await
+        .expect("request")
+        .expect("mallory sent two");
+    assert_eq!(r.results, 2);
+    let open = s.open_requests().await.expect("open");
+    assert_eq!(
+        open.iter()
+            .map(|o| (o.id, o.kind.clone()))
+            .collect::<Vec<_>>(),
+        [(r.id, RequestKind::SupersedeCredential("mallory".into()))]
+    );
+    let superseded = |job_id| SupersededResult {
+        job_id,
+        request_id: r.id,
+        credential: "mallory".into(),
+    };
+    s.commit(WriteSet {
+        superseded: vec![superseded(2), superseded(3)],
+        jobs: vec![update(2, StateKind::Ready), update(3, StateKind::Waiting)],
+        requests_done: vec![(r.id, "2 superseded".into())],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    let jobs = |rows: Vec<ResultRecord>| rows.iter().map(|r| r.job_id).collect::<Vec<_>>();
+    assert_eq!(
+        jobs(s.results(&Filter::default()).await.expect("results")),
+        [1]
+    );
+    assert!(s
+        .results_under_credential("mallory")
+        .await
+        .expect("under")
+        .is_empty());
+    let st = s.status(now_ms()).await.expect("status");
+    assert_eq!(st.superseded_results, 2);
+    let creds: Vec<&str> = st.workers.iter().map(|w| w.credential.as_str()).collect();
+    assert_eq!(creds, ["shared", "mallory"]);
+    // Job 2 runs again under an honest worker; its new result is the job's result.
+    s.commit(WriteSet {
+        jobs: vec![update(2, StateKind::Done)],
+        results: vec![result(2, 0.6, 1)],
+        ..Default::default()
+    })
+    .await
+    .expect("commit");
+    let rows = s.results(&Filter::default()).await.expect("results");
+    assert_eq!(jobs(rows.clone()), [1, 2]);
+    assert_eq!(rows[1].result.worker_id, 1);
+    assert_eq!(
+        s.status(now_ms()).await.expect("status").superseded_results,
+        2
+    );
+}
+
 /// A job to replay carries its scenario, seeds, speed and, once it has one, its stored result.
 pub(super) async fn replays_a_job(s: &dyn CampaignStore) {
     let (src, _) = applied(s, 2).await;
@@ -663,6 +745,7 @@ macro_rules! store_test_suite {
                 filters_select,
                 counts_and_filters_solver_versions,
                 requests_round_trip,
+                supersedes_a_credentials_results,
                 replays_a_job,
                 lists_ladder_states,
                 statistics_round_trip);

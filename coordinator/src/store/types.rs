@@ -285,9 +285,22 @@ pub struct WorkerSeen {
     pub results: u64,
 }
 
+/// A result to move from `results` into the audit table `superseded_results` (`wvbi retry
+/// --from-worker`): kept there, never deleted, and no longer the job's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SupersededResult {
+    pub job_id: u64,
+    /// The request that superseded it.
+    pub request_id: i64,
+    /// The credential its worker registered with.
+    pub credential: String,
+}
+
 /// Writes that go into one transaction.
 #[derive(Debug, Default, Clone)]
 pub struct WriteSet {
+    /// Results superseded, moved to the audit table before this set's results are written.
+    pub superseded: Vec<SupersededResult>,
     pub jobs: Vec<JobUpdate>,
     pub results: Vec<ResultRow>,
     pub critical: Vec<CriticalRow>,
@@ -301,7 +314,8 @@ pub struct WriteSet {
 
 impl WriteSet {
     pub fn is_empty(&self) -> bool {
-        self.jobs.is_empty()
+        self.superseded.is_empty()
+            && self.jobs.is_empty()
             && self.results.is_empty()
             && self.critical.is_empty()
             && self.adaptive.is_empty()
@@ -321,26 +335,49 @@ pub struct StoreRequest {
 /// What a request asks for.
 #[derive(Debug, Clone, PartialEq)]
 pub enum RequestKind {
-    /// Put every failed job back in the queue.
+    /// Put every failed job back in the queue (`wvbi retry --failed`).
     RetryFailed,
+    /// Supersede every stored result sent under this credential and run those jobs again (`wvbi retry
+    /// --from-worker NAME`).
+    SupersedeCredential(String),
     /// A kind this build does not know (written by a newer wvbi).
     Unknown(String),
 }
 
 impl RequestKind {
+    /// The name in the store's `requests.kind`.
     pub fn as_str(&self) -> &str {
         match self {
             RequestKind::RetryFailed => "retry_failed",
+            RequestKind::SupersedeCredential(_) => "supersede_credential",
             RequestKind::Unknown(s) => s,
         }
     }
 
-    pub fn parse(s: &str) -> RequestKind {
-        match s {
-            "retry_failed" => RequestKind::RetryFailed,
-            other => RequestKind::Unknown(other.to_string()),
+    /// The request's argument (`requests.argument`), if its kind has one.
+    pub fn argument(&self) -> Option<&str> {
+        match self {
+            RequestKind::SupersedeCredential(c) => Some(c),
+            _ => None,
         }
     }
+
+    /// The request stored as `kind` with `argument`.
+    pub fn parse(kind: &str, argument: Option<&str>) -> RequestKind {
+        match (kind, argument) {
+            ("retry_failed", _) => RequestKind::RetryFailed,
+            ("supersede_credential", Some(c)) => RequestKind::SupersedeCredential(c.to_string()),
+            (other, _) => RequestKind::Unknown(other.to_string()),
+        }
+    }
+}
+
+/// A recorded request to supersede a credential's results.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupersedeRequest {
+    pub id: i64,
+    /// Stored results sent under the credential when it was made.
+    pub results: u64,
 }
 
 /// A recorded retry request.
@@ -501,6 +538,8 @@ pub struct WorkerStatus {
     pub hostname: String,
     pub threads: u32,
     pub solver_version: String,
+    /// The credential it registered with (`shared`: the campaign's token).
+    pub credential: String,
     pub last_seen_s_ago: f64,
     pub results: u64,
 }
@@ -523,6 +562,8 @@ pub struct Status {
     pub workers: Vec<WorkerStatus>,
     /// Stored results per solver version, by version (more than one: the campaign mixes solvers).
     pub solver_versions: Vec<VersionCount>,
+    /// Results superseded by `wvbi retry --from-worker`, kept in the audit table.
+    pub superseded_results: u64,
 }
 
 impl Status {
@@ -550,6 +591,7 @@ impl Status {
             scenarios,
             workers,
             solver_versions,
+            superseded_results: 0,
         }
     }
 }

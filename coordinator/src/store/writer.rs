@@ -216,12 +216,7 @@ const RESULT_CHUNK: usize = 64;
 fn insert_results_sql(rows: usize) -> String {
     let row = format!("({})", vec!["?"; 35].join(", "));
     format!(
-        "INSERT INTO results (job_id, attempt, eta_o, eta_o_t_s, eta_o_x_m, eta_s, eta_s_t_s, eta_s_x_m, \
-         eta_y, eta_y_t_s, eta_y_x_m, eta_g, eta_g_t_s, eta_g_x_m, governing, steps, solver_version, \
-         worker_id, wall_time_ms, wind_seed, road_seed, reported_ms, \
-         deck_eta_o, deck_eta_o_t_s, deck_eta_o_x_m, deck_eta_s, deck_eta_s_t_s, deck_eta_s_x_m, \
-         deck_eta_y, deck_eta_y_t_s, deck_eta_y_x_m, deck_eta_g, deck_eta_g_t_s, deck_eta_g_x_m, \
-         deck_governing) VALUES {} ON CONFLICT (job_id) DO NOTHING",
+        "INSERT INTO results ({RESULT_COLUMNS}) VALUES {} ON CONFLICT (job_id) DO NOTHING",
         vec![row; rows].join(", ")
     )
 }
@@ -365,7 +360,46 @@ async fn write_results(
     Ok(())
 }
 
+/// The columns `results` and `superseded_results` share.
+const RESULT_COLUMNS: &str =
+    "job_id, attempt, eta_o, eta_o_t_s, eta_o_x_m, eta_s, eta_s_t_s, eta_s_x_m, \
+     eta_y, eta_y_t_s, eta_y_x_m, eta_g, eta_g_t_s, eta_g_x_m, governing, steps, solver_version, \
+     worker_id, wall_time_ms, wind_seed, road_seed, reported_ms, \
+     deck_eta_o, deck_eta_o_t_s, deck_eta_o_x_m, deck_eta_s, deck_eta_s_t_s, deck_eta_s_x_m, \
+     deck_eta_y, deck_eta_y_t_s, deck_eta_y_x_m, deck_eta_g, deck_eta_g_t_s, deck_eta_g_x_m, \
+     deck_governing";
+
+/// Moves superseded results into the audit table (copied whole, then removed from `results`).
+async fn write_superseded(
+    conn: &mut SqliteConnection,
+    w: &WriteSet,
+    now: i64,
+) -> Result<(), StoreError> {
+    if w.superseded.is_empty() {
+        return Ok(());
+    }
+    let copy = format!(
+        "INSERT INTO superseded_results (request_id, credential, superseded_ms, {RESULT_COLUMNS}) \
+         SELECT ?, ?, ?, {RESULT_COLUMNS} FROM results WHERE job_id = ?"
+    );
+    for x in &w.superseded {
+        sqlx::query(&copy)
+            .bind(x.request_id)
+            .bind(&x.credential)
+            .bind(now)
+            .bind(x.job_id as i64)
+            .execute(&mut *conn)
+            .await?;
+        sqlx::query("DELETE FROM results WHERE job_id = ?")
+            .bind(x.job_id as i64)
+            .execute(&mut *conn)
+            .await?;
+    }
+    Ok(())
+}
+
 async fn write_set(conn: &mut SqliteConnection, w: &WriteSet, now: i64) -> Result<(), StoreError> {
+    write_superseded(conn, w, now).await?;
     write_workers(conn, w, now).await?;
     write_jobs(conn, w, now).await?;
     write_results(conn, w, now).await?;
