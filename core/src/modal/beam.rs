@@ -74,6 +74,9 @@ pub struct BeamSpec {
     pub nodes: usize,
 }
 
+/// The most nodes a beam file may ask for (`simply_supported.nodes`).
+pub const MAX_NODES: usize = 10_001;
+
 fn default_nodes() -> usize {
     201
 }
@@ -87,11 +90,19 @@ impl BeamFile {
         crate::config::check_range(file, "simply_supported.ei_n_m2", s.ei_n_m2, 1e-3, 1e20)?;
         crate::config::check_range(file, "simply_supported.mass_kg_m", s.mass_kg_m, 1e-6, 1e9)?;
         crate::config::check_range(file, "simply_supported.damping", s.damping, 0.0, 0.99)?;
-        if s.modes == 0 || s.modes > 500 || s.nodes < 3 {
+        if s.modes == 0 || s.modes > 500 {
             return Err(crate::ConfigError::invalid(
                 file,
-                "simply_supported",
-                "needs 1 ≤ modes ≤ 500 and nodes ≥ 3",
+                "simply_supported.modes",
+                format!("{} is out of range; allowed: 1 to 500", s.modes),
+            ));
+        }
+        // The shapes take modes × nodes × 3 numbers: an unbounded node count would exhaust memory.
+        if !(3..=MAX_NODES).contains(&s.nodes) {
+            return Err(crate::ConfigError::invalid(
+                file,
+                "simply_supported.nodes",
+                format!("{} is out of range; allowed: 3 to {MAX_NODES}", s.nodes),
             ));
         }
         let mut m = simply_supported(
