@@ -8,12 +8,19 @@
 use std::path::Path;
 
 use wvbi_core::modal::beam::BeamFile;
+use wvbi_core::CampaignSources;
 
 fn example(rel: &str) -> String {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../examples")
         .join(rel);
     std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// `examples/own-bridge/campaign.toml` and every file it names.
+fn own_bridge() -> CampaignSources {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/own-bridge/campaign.toml");
+    CampaignSources::load(&p).expect("the own-bridge example loads")
 }
 
 /// `simply_supported.nodes` had no upper bound: a huge node count made the reader allocate without
@@ -32,5 +39,77 @@ fn found_beam_nodes_without_upper_bound() {
     assert_eq!(
         e.to_string(),
         "beam.toml: key `simply_supported.modes`: 0 is out of range; allowed: 1 to 500"
+    );
+}
+
+/// A NaN x in a `deck.height` table passed the order check (NaN compares false): the first point's
+/// made the deck height's interpolation index out of bounds (a panic in
+/// `stats::interp_linear_table`), another point's was accepted.
+#[test]
+fn found_bridge_height_table_nan_panicked() {
+    let src = own_bridge();
+    for (point, k) in [("[0.0, 11.0]", 0), ("[20.0, 12.0]", 1)] {
+        let nan = point.replace(point.split(',').next().unwrap(), "[nan");
+        let text = src.bridge_text.replace(point, &nan);
+        let e = wvbi_core::Bridge::parse("bridge.toml", &text).expect_err("NaN x");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "bridge.toml: key `deck.height.points[{k}]`: [NaN, {}] is not a point; allowed: \
+                 finite numbers [x, z] in m",
+                if k == 0 { 11 } else { 12 }
+            )
+        );
+    }
+    // An infinite height was accepted as it is above 0.5 m.
+    let text = src.bridge_text.replace("[20.0, 12.0]", "[20.0, inf]");
+    let e = wvbi_core::Bridge::parse("bridge.toml", &text).expect_err("infinite z");
+    assert!(
+        e.to_string()
+            .starts_with("bridge.toml: key `deck.height.points[1]`"),
+        "{e}"
+    );
+}
+
+/// A NaN end of a `wind_nodes.deck` segment passed the contiguity checks and reached the same
+/// interpolation (a panic).
+#[test]
+fn found_wind_segment_nan_panicked() {
+    let src = own_bridge();
+    let text = src.bridge_text.replace("to_m = 40.0", "to_m = nan");
+    let e = wvbi_core::Bridge::parse("bridge.toml", &text).expect_err("NaN to_m");
+    assert_eq!(
+        e.to_string(),
+        "bridge.toml: key `wind_nodes.deck[0].to_m`: NaN is not a position; allowed: a finite x in m, \
+         from 0 to the deck length 40 m"
+    );
+}
+
+/// `wind_nodes.deck[].intervals` had no upper bound: 4 294 967 295 intervals made the reader push as
+/// many wind points (the process was killed for want of memory).
+#[test]
+fn found_wind_intervals_without_upper_bound() {
+    let src = own_bridge();
+    let text = src
+        .bridge_text
+        .replace("intervals = 8", "intervals = 4294967295");
+    let e = wvbi_core::Bridge::parse("bridge.toml", &text).expect_err("too many intervals");
+    assert_eq!(
+        e.to_string(),
+        "bridge.toml: key `wind_nodes.deck[0].intervals`: 4294967295 makes 4294967295 deck intervals \
+         in all; allowed: at most 10000 in all"
+    );
+    // The reference bridge's 130 intervals still read.
+    wvbi_core::Bridge::parse("orwell.toml", &example("orwell.toml")).expect("reference bridge");
+}
+
+/// An infinite `deck.height.ref_x_m` was accepted (the crest curve silently became flat).
+#[test]
+fn found_parabola_ref_x_infinite_accepted() {
+    let text = example("orwell.toml").replace("ref_x_m = 1287.0", "ref_x_m = inf");
+    let e = wvbi_core::Bridge::parse("orwell.toml", &text).expect_err("infinite ref_x_m");
+    assert_eq!(
+        e.to_string(),
+        "orwell.toml: key `deck.height.ref_x_m`: inf is out of range; allowed: -10000 to 10000"
     );
 }

@@ -147,6 +147,10 @@ pub struct Bridge {
     pub wind_points: Vec<WindPoint>,
 }
 
+/// The most deck wind intervals a bridge file may give, all `wind_nodes.deck` segments together (each
+/// is a point of the wind field, whose generation grows with the square of their number).
+pub const MAX_DECK_INTERVALS: u64 = 10_000;
+
 impl Bridge {
     /// Parses and validates a bridge geometry file.
     pub fn parse(file: &str, text: &str) -> Result<Self, ConfigError> {
@@ -186,6 +190,7 @@ impl Bridge {
                 check_range(file, "deck.height.crest_z_m", *crest_z_m, 1.0, 1000.0)?;
                 check_range(file, "deck.height.ref_z_m", *ref_z_m, 1.0, 1000.0)?;
                 check_range(file, "deck.height.crest_x_m", *crest_x_m, -1e4, 1e4)?;
+                check_range(file, "deck.height.ref_x_m", *ref_x_m, -1e4, 1e4)?;
                 if (ref_x_m - crest_x_m).abs() < 1e-6 {
                     return Err(ConfigError::invalid(
                         file,
@@ -195,6 +200,17 @@ impl Bridge {
                 }
             }
             HeightProfile::Table { points } => {
+                // A NaN x would also break the interpolation's search (`deck_height`).
+                if let Some(k) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+                    return Err(ConfigError::invalid(
+                        file,
+                        format!("deck.height.points[{k}]"),
+                        format!(
+                            "[{}, {}] is not a point; allowed: finite numbers [x, z] in m",
+                            points[k][0], points[k][1]
+                        ),
+                    ));
+                }
                 if points.is_empty() || points.windows(2).any(|w| w[1][0] <= w[0][0]) {
                     return Err(ConfigError::invalid(
                         file,
@@ -276,8 +292,31 @@ impl Bridge {
         let tol = 1e-6 * length.max(1.0);
         let mut expect = 0.0;
         let mut deck_x = vec![0.0];
+        let mut intervals = 0u64;
         for (i, s) in segs.iter().enumerate() {
             let key = format!("wind_nodes.deck[{i}]");
+            // A NaN would pass the comparisons below and reach the deck height's interpolation.
+            for (k, v) in [("from_m", s.from_m), ("to_m", s.to_m)] {
+                if !v.is_finite() {
+                    return Err(ConfigError::invalid(
+                        file,
+                        format!("{key}.{k}"),
+                        format!("{v} is not a position; allowed: a finite x in m, from 0 to the deck length {length} m"),
+                    ));
+                }
+            }
+            // Every interval adds a wind point; an unbounded count would exhaust memory here.
+            intervals += u64::from(s.intervals);
+            if intervals > MAX_DECK_INTERVALS {
+                return Err(ConfigError::invalid(
+                    file,
+                    format!("{key}.intervals"),
+                    format!(
+                        "{} makes {intervals} deck intervals in all; allowed: at most {MAX_DECK_INTERVALS} in all",
+                        s.intervals
+                    ),
+                ));
+            }
             if (s.from_m - expect).abs() > tol {
                 return Err(ConfigError::invalid(
                     file,

@@ -35,6 +35,8 @@ pub fn interp_linear_table(points: &[[f64; 2]], x: f64) -> f64 {
     match points {
         [] => f64::NAN,
         [p] => p[1],
+        // A NaN x is below no point and above none: no segment to search.
+        _ if x.is_nan() => f64::NAN,
         _ => {
             if x <= points[0][0] {
                 return points[0][1];
