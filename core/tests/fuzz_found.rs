@@ -8,6 +8,8 @@
 use std::path::Path;
 
 use wvbi_core::modal::beam::BeamFile;
+use wvbi_core::modal::mdyn;
+use wvbi_core::road::RoadTable;
 use wvbi_core::CampaignSources;
 
 fn example(rel: &str) -> String {
@@ -21,6 +23,27 @@ fn example(rel: &str) -> String {
 fn own_bridge() -> CampaignSources {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/own-bridge/campaign.toml");
     CampaignSources::load(&p).expect("the own-bridge example loads")
+}
+
+/// The five texts of the own-bridge MDyn folder, in the order of `mdyn::FILES`.
+fn own_modes() -> Vec<String> {
+    mdyn::FILES
+        .iter()
+        .map(|f| example(&format!("own-bridge/modes/{f}")))
+        .collect()
+}
+
+fn parse_mdyn(t: &[String]) -> Result<wvbi_core::modal::ModalModel, wvbi_core::ModalError> {
+    mdyn::parse(
+        &mdyn::MdynTexts {
+            nodes: &t[0],
+            modal: &t[1],
+            frequencies: &t[2],
+            beams: &t[3],
+            vehicle_beams: &t[4],
+        },
+        "modes",
+    )
 }
 
 /// `simply_supported.nodes` had no upper bound: a huge node count made the reader allocate without
@@ -111,5 +134,43 @@ fn found_parabola_ref_x_infinite_accepted() {
     assert_eq!(
         e.to_string(),
         "orwell.toml: key `deck.height.ref_x_m`: inf is out of range; allowed: -10000 to 10000"
+    );
+}
+
+/// A non-finite number in an MDyn file was read: a NaN or infinite node X became a girder node (the
+/// order checks compare false), and a NaN shape value was refused without its line.
+#[test]
+fn found_mdyn_non_finite_numbers_accepted() {
+    let mut t = own_modes();
+    t[0] = t[0].replace("21 40.0 0.0 0.0", "21 inf 0.0 0.0");
+    let e = parse_mdyn(&t).expect_err("infinite X");
+    assert_eq!(
+        e.to_string(),
+        "NodeInformation.txt:22: column 2: `inf` is not a finite number"
+    );
+    let mut t = own_modes();
+    let line = t[1].lines().nth(3).unwrap().to_string();
+    let bad = line.replacen("6.909830056e-04", "nan", 1);
+    assert_ne!(line, bad);
+    t[1] = t[1].replacen(&line, &bad, 1);
+    let e = parse_mdyn(&t).expect_err("NaN shape");
+    assert_eq!(
+        e.to_string(),
+        "ModalInformation.txt:4: column 2: `nan` is not a finite number"
+    );
+}
+
+/// A road profile table took NaN and infinite elevations and positions.
+#[test]
+fn found_road_table_non_finite_accepted() {
+    let e = RoadTable::parse("road.csv", "x, z\n0, 0\n1, nan\n").expect_err("NaN z");
+    assert_eq!(
+        e.to_string(),
+        "road.csv:3: `1, nan`: x and z must be finite numbers (m)"
+    );
+    let e = RoadTable::parse("road.csv", "0 0\n1 0\ninf 0\n").expect_err("infinite x");
+    assert_eq!(
+        e.to_string(),
+        "road.csv:3: `inf 0`: x and z must be finite numbers (m)"
     );
 }

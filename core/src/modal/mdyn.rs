@@ -52,7 +52,8 @@ fn file_error(file: &str, message: &str) -> ModalError {
 }
 
 /// The numeric rows of a file (blank and `#` lines skipped) with their line numbers (from 1); a row
-/// with fewer than `min_cols` columns or a column that is not a number is an error naming the line.
+/// with fewer than `min_cols` columns or a column that is not a finite number is an error naming the
+/// line.
 fn rows<'a>(
     file: &'a str,
     text: &'a str,
@@ -65,13 +66,17 @@ fn rows<'a>(
             let line = i + 1;
             let mut vals = Vec::new();
             for (c, tok) in l.split_whitespace().enumerate() {
-                let v = tok.parse::<f64>().map_err(|_| {
-                    line_error(
-                        file,
-                        line,
-                        format!("column {}: `{tok}` is not a number", c + 1),
-                    )
-                })?;
+                let v = tok
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| {
+                        line_error(
+                            file,
+                            line,
+                            format!("column {}: `{tok}` is not a finite number", c + 1),
+                        )
+                    })?;
                 vals.push(v);
             }
             if vals.len() < min_cols {
@@ -237,7 +242,7 @@ mod tests {
         let e = parse(&texts(nodes, MODAL_OK), "beam").expect_err("bad number");
         assert_eq!(
             e.to_string(),
-            "NodeInformation.txt:3: column 3: `abc` is not a number"
+            "NodeInformation.txt:3: column 3: `abc` is not a finite number"
         );
         assert!(matches!(e, ModalError::Line { line: 3, .. }), "{e:?}");
     }

@@ -28,6 +28,13 @@ impl RoadTable {
                 .collect();
             let nums: Result<Vec<f64>, _> = cols.iter().map(|c| c.parse::<f64>()).collect();
             match nums {
+                Ok(v) if v.iter().any(|v| !v.is_finite()) => {
+                    return Err(ConfigError::line(
+                        file,
+                        i + 1,
+                        format!("`{line}`: x and z must be finite numbers (m)"),
+                    ))
+                }
                 Ok(v) if v.len() == 2 || v.len() == 3 => {
                     if x.last().is_some_and(|&p: &f64| v[0] <= p) {
                         return Err(ConfigError::line(file, i + 1, "x must increase"));
