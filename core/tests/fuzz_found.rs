@@ -174,3 +174,44 @@ fn found_road_table_non_finite_accepted() {
         "road.csv:3: `inf 0`: x and z must be finite numbers (m)"
     );
 }
+
+/// An empty path key (`vehicles[].file = ""`, `solver.modal_model = ""`, …) was resolved to the
+/// campaign's folder: `cannot read: Is a directory` naming the folder and no key, or, for the modal
+/// folder, its files looked up at the file system's root (`/NodeInformation.txt: cannot read`).
+#[test]
+fn found_empty_path_keys_unclear() {
+    let dir = std::env::temp_dir().join(format!("wvbi-empty-paths-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = own_bridge();
+    std::fs::write(dir.join("bridge.toml"), &src.bridge_text).unwrap();
+    let path = dir.join("campaign.toml");
+    let shown = path.display().to_string();
+    for (from, to, key) in [
+        ("modal_model = \"modes\"", "modal_model = \"\"", "solver.modal_model"),
+        ("file = \"../vehicles/vehicle1.toml\"", "file = \"\"", "vehicles[0].file"),
+        (
+            "file = \"../vehicles/vehicle1.toml\"",
+            "file = \"../vehicles/vehicle1.toml\"\naero_table = \" \"",
+            "vehicles[0].aero_table",
+        ),
+        ("[solver]\n", "[solver]\ndeck_coefficients = \"\"\n", "solver.deck_coefficients"),
+        ("[road]\n", "[road]\ncoherence_table = \"\"\n", "road.coherence_table"),
+        (
+            "file = \"../vehicles/vehicle1.toml\"",
+            "file = \"../vehicles/vehicle1.toml\"\nlane_aero_tables = [{ lane = 1, derive = \"\" }]",
+            "vehicles[0].lane_aero_tables[0].derive",
+        ),
+    ] {
+        let text = src.campaign_text.replace(from, to);
+        assert_ne!(text, src.campaign_text);
+        std::fs::write(&path, &text).unwrap();
+        let e = CampaignSources::load(&path).expect_err(key).to_string();
+        assert!(e.starts_with(&format!("{shown}: key `{key}`: is empty; give ")), "{e}");
+        // Built from texts (a bundle) the same.
+        let mut s = own_bridge();
+        s.campaign_text = text;
+        let e = s.build().expect_err(key).to_string();
+        assert!(e.contains(&format!(": key `{key}`: is empty; give ")), "{e}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -285,7 +285,7 @@ impl Campaign {
         if spec.name.trim().is_empty() {
             return Err(ConfigError::invalid(file, "name", "must not be empty"));
         }
-        check_bridge_key(file, &spec)?;
+        check_path_keys(file, &spec)?;
         let bridge = Bridge::parse(&src.bridge_name, &src.bridge_text)?;
         let road_coherence_table = match (spec.road.coherence, &spec.road.coherence_table) {
             (RoadCoherenceModel::Table, Some(t)) => {
@@ -360,15 +360,8 @@ impl Campaign {
             None => crate::loads::DeckCoefficients::generic(),
         };
         let folder_file = |t: &str, f: &str| format!("{}/{f}", t.trim_end_matches('/'));
+        // `check_path_keys` refused an empty `solver.modal_model`.
         let (modal_model_text, modal_folder) = match &sv.modal_model {
-            Some(t) if t.trim().is_empty() => {
-                return Err(ConfigError::invalid(
-                    file,
-                    "solver.modal_model",
-                    "is empty; give a native .json modal file or an MDyn/ABAQUS modal folder \
-                     (a path relative to the campaign file), or leave the key out",
-                ))
-            }
             Some(t)
                 if src.tables.iter().all(|(n, _)| n != t) && {
                     let first = folder_file(t, crate::modal::mdyn::FILES[0]);
@@ -552,15 +545,60 @@ fn check_modal_girder(
     }
 }
 
-/// `bridge` must name a file: an empty value would otherwise be read as the campaign's folder.
-pub(crate) fn check_bridge_key(file: &str, spec: &CampaignSpec) -> Result<(), ConfigError> {
+/// Every key that names a file must name one: an empty value would otherwise be read as the campaign's
+/// folder (`cannot read: Is a directory`, or a modal folder's files looked up at the file system's
+/// root), an error that names no key.
+pub(crate) fn check_path_keys(file: &str, spec: &CampaignSpec) -> Result<(), ConfigError> {
+    let empty = |v: &Option<String>| v.as_deref().is_some_and(|s| s.trim().is_empty());
+    let refuse = |key: String, what: &str| Err(ConfigError::invalid(file, key, what));
     if spec.bridge.trim().is_empty() {
-        return Err(ConfigError::invalid(
-            file,
-            "bridge",
+        return refuse(
+            "bridge".into(),
             "is empty; give the bridge geometry file, a path relative to the campaign file \
              (e.g. bridge = \"orwell.toml\")",
-        ));
+        );
+    }
+    if empty(&spec.solver.modal_model) {
+        return refuse(
+            "solver.modal_model".into(),
+            "is empty; give a native .json modal file or an MDyn/ABAQUS modal folder \
+             (a path relative to the campaign file), or leave the key out",
+        );
+    }
+    let table =
+        "is empty; give a CSV file, a path relative to the campaign file, or leave the key out";
+    if empty(&spec.road.coherence_table) {
+        return refuse("road.coherence_table".into(), table);
+    }
+    if empty(&spec.solver.deck_coefficients) {
+        return refuse("solver.deck_coefficients".into(), table);
+    }
+    for (i, v) in spec.vehicles.iter().enumerate() {
+        if v.file.trim().is_empty() {
+            return refuse(
+                format!("vehicles[{i}].file"),
+                "is empty; give the vehicle file, a path relative to the campaign file",
+            );
+        }
+        if empty(&v.aero_table) {
+            return refuse(format!("vehicles[{i}].aero_table"), table);
+        }
+        for (k, t) in v.lane_aero_tables.iter().enumerate() {
+            let key = format!("vehicles[{i}].lane_aero_tables[{k}]");
+            if empty(&t.file) {
+                return refuse(
+                    format!("{key}.file"),
+                    "is empty; give the lane's CSV file, a path relative to the campaign file",
+                );
+            }
+            if empty(&t.derive) {
+                return refuse(
+                    format!("{key}.derive"),
+                    "is empty; give the lane derivation TOML file, a path relative to the campaign \
+                     file",
+                );
+            }
+        }
     }
     Ok(())
 }

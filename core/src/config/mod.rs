@@ -52,7 +52,7 @@ impl CampaignSources {
         let campaign_name = path.display().to_string();
         let campaign_text = read(path)?;
         let spec = CampaignSpec::parse(&campaign_name, &campaign_text)?;
-        campaign::check_bridge_key(&campaign_name, &spec)?;
+        campaign::check_path_keys(&campaign_name, &spec)?;
         let bridge_path = resolve(path, &spec.bridge);
         let bridge_name = bridge_path.display().to_string();
         let bridge_text = read(&bridge_path)?;
