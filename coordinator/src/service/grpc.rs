@@ -487,8 +487,10 @@ impl wvbi_proto::Coordinator for Service {
                 .bytes()
                 .all(|b| b.is_ascii_hexdigit() && !b.is_ascii_uppercase())
         {
+            // Shown cut, like an instance id: the status message travels in a header.
             return Err(ServiceError::InvalidArgument(format!(
-                "content_hash `{h}`: expected 64 lowercase hex digits"
+                "content_hash `{}`: expected 64 lowercase hex digits",
+                h.chars().take(80).collect::<String>()
             ))
             .into());
         }

@@ -66,12 +66,22 @@ impl std::fmt::Display for SolverChange {
     }
 }
 
-/// A version as messages show it (an empty one is named as such).
-fn shown(v: &str) -> &str {
+/// The most characters of a version a message shows: a worker's version is echoed in the refusal,
+/// whose status message travels in a header.
+const SHOWN_CHARS: usize = 64;
+
+/// A version as messages show it: an empty one named as such, control characters escaped, a long
+/// one cut after [`SHOWN_CHARS`] characters (with its length in bytes).
+fn shown(v: &str) -> String {
     if v.is_empty() {
-        "(none)"
+        return "(none)".into();
+    }
+    let head: String = v.chars().take(SHOWN_CHARS).collect();
+    let head = head.escape_debug().to_string();
+    if v.chars().count() > SHOWN_CHARS {
+        format!("{head}… ({} bytes)", v.len())
     } else {
-        v
+        head
     }
 }
 
@@ -228,6 +238,23 @@ mod tests {
                 .starts_with("worker solver version (none), coordinator 1: "),
             "{e}"
         );
+        // A worker's oversized or unprintable version is not echoed whole (found by the request
+        // fuzzing, coordinator/tests/fuzz_requests.rs: a 1 MiB version made a 1 MiB status message).
+        let e = check_worker(&"\u{80}".repeat(1 << 19), "1")
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            e.starts_with(&format!(
+                "worker solver version {}… (1048576 bytes), coordinator 1: ",
+                "\\u{80}".repeat(64)
+            )),
+            "{e}"
+        );
+        assert!(e.len() < 1000, "{} bytes", e.len());
+        let e = check_result(4, &"9".repeat(100_000), "1")
+            .expect_err("rejected")
+            .to_string();
+        assert!(e.len() < 400, "{e}");
         assert_eq!(check_result(4, "1", "1"), Ok(()));
         assert_eq!(
             check_result(4, "1+bench-noop", "1")
