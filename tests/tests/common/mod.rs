@@ -15,44 +15,30 @@ pub fn root() -> PathBuf {
         .to_path_buf()
 }
 
-/// Builds the workspace's binaries with the profile of this test, once per test process, and returns
-/// the profile's directory (`target/<profile>`).
-///
-/// The build selects the workspace's test targets as well as its binaries, so cargo resolves the same
-/// features as `cargo test --workspace` did for this test: the dependencies it compiled are reused and
-/// only the binaries themselves are linked. (Building one package alone resolves fewer features and
-/// compiles much of the dependency tree a second time.)
-fn built_profile_dir() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test executable path");
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("target/<profile>")
-            .to_path_buf();
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-q", "--workspace", "--tests", "--bins"])
-            .current_dir(root());
-        if release {
-            cmd.arg("--release");
-        }
-        let status = cmd.status().expect("cargo runs");
-        assert!(status.success(), "building the workspace's binaries failed");
-        profile_dir
-    })
-}
-
-/// Path of binary `bin` of the workspace, built on first use.
-fn build(bin: &str) -> PathBuf {
-    built_profile_dir().join(bin)
+/// Builds binary `bin` of package `package` with the profile of this test and returns its path.
+fn build(package: &str, bin: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>")
+        .to_path_buf();
+    let release = profile_dir.file_name().is_some_and(|n| n == "release");
+    let mut cmd = Command::new(env!("CARGO"));
+    cmd.args(["build", "-q", "-p", package, "--bin", bin])
+        .current_dir(root());
+    if release {
+        cmd.arg("--release");
+    }
+    let status = cmd.status().expect("cargo runs");
+    assert!(status.success(), "building {bin} failed");
+    profile_dir.join(bin)
 }
 
 /// Path of the `wvbi` binary of the same profile as this test, built on first use.
 pub fn wvbi() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| build("wvbi"))
+    BIN.get_or_init(|| build("wvbi-coordinator", "wvbi"))
 }
 
 pub fn run(args: &[&str]) -> std::process::Output {
@@ -78,7 +64,7 @@ pub fn run_own_bridge(db: &str) -> std::process::Output {
 /// Path of the `wvbi-worker` binary of the same profile as this test, built on first use.
 pub fn wvbi_worker() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| build("wvbi-worker"))
+    BIN.get_or_init(|| build("wvbi-worker", "wvbi-worker"))
 }
 
 /// Runs `wvbi` in `dir`.
