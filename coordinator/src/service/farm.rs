@@ -2,6 +2,8 @@
 //! the workers seen in this run; [`Farm::drain`] turns the scheduler's changes into store writes.
 
 use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicI64, Ordering};
+use std::sync::Arc;
 
 use wvbi_core::seeds::milli;
 use wvbi_core::solver::AssessWindow;
@@ -53,6 +55,9 @@ pub struct Farm {
     pub rules: Option<wvbi_core::result_rules::ResultRules>,
     /// Refused results and failures in this run, by reason.
     pub refusals: std::collections::BTreeMap<&'static str, u64>,
+    /// The time the service's calls see: the system clock, unless a simulation set its own
+    /// ([`Farm::simulate_clock`]).
+    clock: Option<Arc<AtomicI64>>,
 }
 
 /// The scheduler state of a job as the store left it (done, failed, leased to its owner, or ready with
@@ -171,6 +176,7 @@ impl Farm {
             instances,
             rules: None,
             refusals: Default::default(),
+            clock: None,
         };
         farm.journal_only_differences();
         farm
@@ -210,6 +216,22 @@ impl Farm {
         // Put the changes the store does not hold back in the journal.
         self.sched
             .journal(keep.into_iter(), chains_keep.into_iter());
+    }
+
+    /// Now, as every call of the service sees it (milliseconds since the Unix epoch): the system
+    /// clock, or the simulated one.
+    pub fn now(&self) -> Millis {
+        match &self.clock {
+            Some(t) => t.load(Ordering::Relaxed),
+            None => crate::store::now_ms(),
+        }
+    }
+
+    /// Replaces the system clock by `t` (a deterministic simulation of the farm moves it itself;
+    /// `coordinator/tests/scheduler_sim/`).
+    #[doc(hidden)]
+    pub fn simulate_clock(&mut self, t: Arc<AtomicI64>) {
+        self.clock = Some(t);
     }
 
     fn speeds(&self) -> usize {

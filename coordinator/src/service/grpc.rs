@@ -14,7 +14,7 @@ use super::farm::WorkerInfo;
 use super::version::{check_result, check_worker};
 use super::{ServiceError, Shared};
 use crate::scheduler::{JobKey, JobState, ReportOutcome};
-use crate::store::{now_ms, Governing, ResultRow, StoredMax, WorkerRow, WorkerSeen, WriteSet};
+use crate::store::{Governing, ResultRow, StoredMax, WorkerRow, WorkerSeen, WriteSet};
 
 /// The gRPC service.
 #[derive(Clone)]
@@ -243,6 +243,7 @@ impl wvbi_proto::Coordinator for Service {
         let instance = instance_id(&r.instance_id)?;
         let (id, lease_s, fut) = {
             let mut f = s.lock();
+            let now = f.now();
             let known = instance.as_ref().and_then(|i| f.instances.get(i).cloned());
             let id = match known {
                 Some((id, c)) if c == cred => id,
@@ -274,7 +275,7 @@ impl wvbi_proto::Coordinator for Service {
                     instance_id: instance.clone(),
                     credential: cred.clone(),
                     solver_version: r.solver_version.clone(),
-                    last_seen: now_ms(),
+                    last_seen: now,
                     told_complete: false,
                 },
             );
@@ -316,6 +317,7 @@ impl wvbi_proto::Coordinator for Service {
         let s = &self.shared;
         let (resp, fut) = {
             let mut f = s.lock();
+            let now = f.now();
             Shared::known_worker(&mut f, r.worker_id, &cred)?;
             let held: HashSet<(u32, u64)> = r
                 .held_wind_records
@@ -331,7 +333,7 @@ impl wvbi_proto::Coordinator for Service {
             } else {
                 r.max_jobs.min(10_000) as usize
             };
-            let leases = f.sched.lease(r.worker_id, now_ms(), max, &held);
+            let leases = f.sched.lease(r.worker_id, now, max, &held);
             let jobs: Vec<pb::Job> = leases
                 .iter()
                 .map(|l| f.job_message(l.job, l.attempt))
@@ -364,6 +366,7 @@ impl wvbi_proto::Coordinator for Service {
         let s = &self.shared;
         let (resp, fut) = {
             let mut f = s.lock();
+            let now = f.now();
             Shared::known_worker(&mut f, r.worker_id, &cred)?;
             let mut keys = Vec::with_capacity(r.job_ids.len());
             let mut cancelled = Vec::new();
@@ -373,12 +376,12 @@ impl wvbi_proto::Coordinator for Service {
                     None => cancelled.push(*id),
                 }
             }
-            let (deadline, gone) = f.sched.heartbeat(r.worker_id, now_ms(), &keys);
+            let (deadline, gone) = f.sched.heartbeat(r.worker_id, now, &keys);
             cancelled.extend(gone.into_iter().map(|k| f.job_id(k)));
             let w = WriteSet {
                 seen: vec![WorkerSeen {
                     id: r.worker_id,
-                    at_ms: now_ms(),
+                    at_ms: now,
                     results: 0,
                 }],
                 ..Default::default()
@@ -461,7 +464,7 @@ impl wvbi_proto::Coordinator for Service {
             f.accepted += accepted as u64;
             w.seen.push(WorkerSeen {
                 id: r.worker_id,
-                at_ms: now_ms(),
+                at_ms: f.now(),
                 results: w.results.len() as u64,
             });
             let resp = pb::ReportResponse {

@@ -36,7 +36,7 @@ pub use grpc::{Auth, Service};
 pub use version::{SolverChange, SolverVersionError};
 
 use crate::scheduler::{Millis, Policy};
-use crate::store::{self, now_ms, Applied, CampaignStore, CommitFuture, Loaded, WriteSet};
+use crate::store::{self, Applied, CampaignStore, CommitFuture, Loaded, WriteSet};
 
 /// The service state shared by every request.
 pub struct Shared {
@@ -54,6 +54,41 @@ pub struct Shared {
 }
 
 impl Shared {
+    /// The state a coordinator serves: the scheduler rebuilt from what the store holds (`loaded`, of
+    /// the built `campaign`), with what the restore changed (void leases of a previous run,
+    /// re-derived rungs) committed to `store` before anything is served. Results are checked against
+    /// `rules` (`None` only in tests of the service's shell). [`CoordinatorBuilder::start`] serves
+    /// the state it returns; a simulation of the farm calls it for each restart of the coordinator.
+    pub async fn restore(
+        store: Arc<dyn CampaignStore>,
+        loaded: Loaded,
+        policy: Policy,
+        campaign: &Campaign,
+        rules: Option<wvbi_core::result_rules::ResultRules>,
+        solver_version: String,
+    ) -> Result<Arc<Shared>, ServiceError> {
+        let hash = loaded.hash.clone();
+        let bundle = loaded.sources.to_bundle();
+        let campaign_name = campaign.spec.name.clone();
+        let plan = adaptive_plan(campaign, &loaded);
+        let mut farm = Farm::with_adaptive(loaded, policy, campaign.spec.solver.assess, plan);
+        farm.rules = rules;
+        let mut w = WriteSet::default();
+        farm.drain(&mut w);
+        let finished = farm.sched.finished();
+        store.commit(w).await?;
+        Ok(Arc::new(Shared {
+            farm: Mutex::new(farm),
+            store,
+            hash,
+            bundle,
+            campaign_name,
+            solver_version,
+            finished: watch::channel(finished).0,
+            broken: watch::channel(None).0,
+        }))
+    }
+
     /// The state lock (a panic while holding it leaves the state as it was at the panic).
     pub fn lock(&self) -> std::sync::MutexGuard<'_, Farm> {
         self.farm.lock().unwrap_or_else(|e| e.into_inner())
@@ -81,7 +116,8 @@ impl Shared {
     pub async fn tick(&self) -> Result<(), Status> {
         let fut = {
             let mut f = self.lock();
-            f.sched.expire(now_ms());
+            let now = f.now();
+            f.sched.expire(now);
             self.queue(&mut f, WriteSet::default())
         };
         self.committed(fut).await
@@ -113,6 +149,7 @@ impl Shared {
         }
         let fut = {
             let mut f = self.lock();
+            let now = f.now();
             let mut w = WriteSet::default();
             for r in reqs {
                 let outcome = match &r.kind {
@@ -121,7 +158,7 @@ impl Shared {
                     }
                     store::RequestKind::SupersedeCredential(c) => {
                         let jobs = under.remove(&r.id).unwrap_or_default();
-                        supersede(&mut f, &mut w, r.id, c, &jobs, now_ms())
+                        supersede(&mut f, &mut w, r.id, c, &jobs, now)
                     }
                     store::RequestKind::Unknown(other) => format!("unknown request `{other}`"),
                 };
@@ -135,9 +172,10 @@ impl Shared {
 
     /// The worker a call names must be registered, under the call's credential.
     fn known_worker(f: &mut Farm, id: u64, credential: &str) -> Result<(), Status> {
+        let now = f.now();
         match f.workers.get_mut(&id) {
             Some(w) if w.credential == credential => {
-                w.last_seen = now_ms();
+                w.last_seen = now;
                 Ok(())
             }
             Some(w) => Err(ServiceError::PermissionDenied(format!(
@@ -151,7 +189,8 @@ impl Shared {
 
     /// Whether every worker seen within `recent_ms` has been told the campaign is complete.
     pub fn workers_told(&self, recent_ms: Millis) -> bool {
-        self.lock().workers_told(now_ms(), recent_ms)
+        let f = self.lock();
+        f.workers_told(f.now(), recent_ms)
     }
 
     /// Jobs by state, as the scheduler holds them now.
@@ -355,32 +394,21 @@ impl CoordinatorBuilder {
             tls,
             solver_version,
         } = self;
-        let hash = loaded.hash.clone();
-        let bundle = loaded.sources.to_bundle();
         let campaign = loaded
             .sources
             .build()
             .map_err(|e| ServiceError::Campaign(e.to_string()))?;
-        let campaign_name = campaign.spec.name.clone();
         let keeper = statistics::StatisticsKeeper::new(store.clone(), campaign.spec.seed);
-        let plan = adaptive_plan(&campaign, &loaded);
-        let mut farm = Farm::with_adaptive(loaded, policy, campaign.spec.solver.assess, plan);
-        farm.rules = Some(result_rules(&campaign)?);
-        // Persist what the restore changed (void leases of a previous run, re-derived rungs).
-        let mut w = WriteSet::default();
-        farm.drain(&mut w);
-        let finished = farm.sched.finished();
-        store.commit(w).await?;
-        let shared = Arc::new(Shared {
-            farm: Mutex::new(farm),
+        let rules = result_rules(&campaign)?;
+        let shared = Shared::restore(
             store,
-            hash,
-            bundle,
-            campaign_name,
+            loaded,
+            policy,
+            &campaign,
+            Some(rules),
             solver_version,
-            finished: watch::channel(finished).0,
-            broken: watch::channel(None).0,
-        });
+        )
+        .await?;
         let addr = listener
             .local_addr()
             .map_err(|e| transport("listener address", e))?;
