@@ -17,6 +17,7 @@
 //! - `state.rs`: jobs, their states and store codes, counts, settings.
 
 mod adaptive;
+mod audit;
 mod ladder;
 mod lease;
 pub mod order;
