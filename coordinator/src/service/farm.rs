@@ -185,7 +185,17 @@ impl Farm {
     /// After a restore, keeps in the scheduler's journal only what differs from the store.
     fn journal_only_differences(&mut self) {
         let n = self.speeds();
-        let (jobs, chains_changed) = self.sched.drain_changes();
+        let (jobs, mut chains_changed) = self.sched.drain_changes();
+        // A chain the restore left undecided is not in the journal (this scheduler never decided
+        // it), though the store may hold a V_c for it: one that a speed added below it voided.
+        chains_changed.extend(
+            self.loaded
+                .critical
+                .keys()
+                .filter(|c| self.sched.critical_speed(**c).is_none()),
+        );
+        chains_changed.sort_unstable();
+        chains_changed.dedup();
         let keep: HashSet<JobKey> = jobs
             .into_iter()
             .filter(|k| {
@@ -413,5 +423,95 @@ impl Farm {
         self.workers
             .values()
             .all(|w| w.told_complete || now - w.last_seen > recent_ms)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use wvbi_core::config::CampaignSources;
+
+    use super::*;
+    use crate::store::{CampaignStore, Filter, MemoryStore, ResultRow, StoredMax, WriteSet};
+
+    /// The paper's inputs with one scenario, one record, the ladder `from`..40 mph, step 10, and
+    /// early stopping.
+    fn sources(from: u32, max_attempts: u32) -> CampaignSources {
+        let mut src = CampaignSources::embedded_paper();
+        let head = src
+            .campaign_text
+            .split("[matrix]")
+            .next()
+            .unwrap()
+            .to_string();
+        src.campaign_text = format!(
+            "{head}[matrix]\ncases = [{{ lane = 4, beta_deg = [110] }}]\ngusts_m_s = [28.16]\n\
+             vehicles = [\"vehicle1\"]\nspeeds = {{ from = {from}, to = 40, step = 10, unit = \
+             \"mph\" }}\nrecords = 1\n\n[policy]\nstop_at_first_accident = true\nlease_s = 1\n\
+             max_attempts = {max_attempts}\n"
+        );
+        src
+    }
+
+    /// Applies the campaign and restores a farm from the store, committing what the restore
+    /// changed, as a coordinator's start does.
+    async fn start(store: &MemoryStore, from: u32, max_attempts: u32) -> Farm {
+        let src = sources(from, max_attempts);
+        let c = src.build().unwrap();
+        store.apply_campaign(&src, &c).await.unwrap();
+        let loaded = store.load().await.unwrap();
+        let mut farm = Farm::new(loaded, super::super::policy_of(&c), c.spec.solver.assess);
+        let mut w = WriteSet::default();
+        farm.drain(&mut w);
+        store.commit(w).await.unwrap();
+        farm
+    }
+
+    #[tokio::test]
+    async fn a_speed_added_below_a_decided_ladder_clears_its_stored_critical_speed() {
+        let store = MemoryStore::new();
+        let mut farm = start(&store, 20, 3).await;
+        // The lowest speed, 20 mph, fails: V_c = 0 is decided and stored.
+        let l = farm.sched.lease(1, 0, 1, &HashSet::new());
+        assert_eq!(
+            farm.sched.complete(l[0].job, 1.5),
+            crate::scheduler::ReportOutcome::Accepted
+        );
+        let m = Some(StoredMax {
+            value: 1.5,
+            t_s: 0.0,
+            x_m: 0.0,
+        });
+        let mut w = WriteSet {
+            results: vec![ResultRow {
+                job_id: farm.job_id(l[0].job),
+                attempt: 1,
+                eta: [m; 4],
+                governing: Some(Governing::Overturning),
+                deck_eta: [m; 4],
+                deck_governing: Some(Governing::Overturning),
+                steps: 1,
+                solver_version: "test".into(),
+                worker_id: 1,
+                wall_time_ms: 0,
+                wind_seed: 0,
+                road_seed: 0,
+            }],
+            ..Default::default()
+        };
+        farm.drain(&mut w);
+        store.commit(w).await.unwrap();
+        let stored = store.critical_speeds(&Filter::default()).await.unwrap();
+        assert_eq!(stored.len(), 1);
+        assert_eq!(stored[0].value.speed, Some(0.0));
+        // 10 mph is added below: the ladder is undecided until it ran, in the store too (the V_c
+        // of the old ladder stayed there, before).
+        let farm = start(&store, 10, 3).await;
+        let chain = farm.sched.chain(0, 0).unwrap();
+        assert_eq!(farm.sched.critical_speed(chain), None);
+        assert!(store
+            .critical_speeds(&Filter::default())
+            .await
+            .unwrap()
+            .is_empty());
     }
 }
