@@ -226,9 +226,12 @@ impl Scheduler {
         self.counts
     }
 
-    /// Whether nothing is left to run (jobs an adaptive design holds back do not run).
+    /// Whether nothing is left that can run: no job is ready or leased. The jobs still waiting are
+    /// then those an adaptive design holds back and, with `stop_at_first_accident`, the rungs above
+    /// a rung parked as failed, which run only after `wvbi retry --failed` (as without early
+    /// stopping, where a parked job is all that is left of its ladder).
     pub fn finished(&self) -> bool {
-        self.counts.open() == self.held_jobs()
+        self.counts.ready + self.counts.leased == 0
     }
 }
 
@@ -267,5 +270,28 @@ mod tests {
         s.grow_quota(0, 2); // never lowers
         assert_eq!(s.counts().ready, 2, "records 1 and 2 released");
         assert!(s.chain(0, 2).is_some() && s.chain(0, 3).is_none());
+    }
+
+    #[test]
+    fn a_parked_rung_does_not_keep_the_campaign_from_finishing() {
+        // With early stopping, the rungs above a parked rung wait for `wvbi retry --failed`: once
+        // nothing else can run, the campaign is finished (it was never, before: `wvbi run` waited
+        // for ever).
+        let mut s = Scheduler::new(policy(true), vec![0], vec![2], 3);
+        let l = s.lease(1, 0, 2, &none());
+        assert_eq!(l.len(), 2);
+        s.fail(l[0].job, 1, 1, "diverged".into(), false);
+        assert!(!s.finished(), "record 1 still runs");
+        s.complete(l[1].job, 1.5);
+        assert_eq!((s.counts().waiting, s.counts().failed), (2, 1));
+        assert!(s.finished());
+        assert_eq!(s.audit(), Ok(()));
+        // A retry puts the parked rung back: not finished until its ladder is.
+        assert_eq!(s.retry_failed(), 1);
+        assert!(!s.finished());
+        let l = s.lease(1, 0, 2, &none());
+        s.complete(l[0].job, 1.2);
+        assert!(s.finished());
+        assert_eq!(s.counts().skipped, 4, "rungs 1 and 2 of both records");
     }
 }
