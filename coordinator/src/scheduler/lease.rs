@@ -114,8 +114,8 @@ impl Scheduler {
     }
 
     /// Hands back jobs a worker leased and will not finish (it is shutting down): they are ready again at
-    /// once (the next lease is a new attempt, but a release never parks a job). Returns how many were
-    /// released.
+    /// once (the next lease is a new attempt, but a release never parks a job, so a release of the
+    /// last attempt does not count: no lease passes `max_attempts`). Returns how many were released.
     pub fn release(&mut self, worker: u64, jobs: &[JobKey]) -> usize {
         let mut n = 0;
         for &j in jobs {
@@ -126,7 +126,13 @@ impl Scheduler {
                 if w == worker {
                     self.not_adoptable(j);
                     self.drop_deadline(j);
-                    self.set(j, JobState::Ready { attempts: attempt });
+                    let last = self.policy.max_attempts.saturating_sub(1);
+                    self.set(
+                        j,
+                        JobState::Ready {
+                            attempts: attempt.min(last),
+                        },
+                    );
                     self.push_ready(j);
                     n += 1;
                 }
@@ -351,6 +357,27 @@ mod tests {
         assert!(l2.iter().all(|x| x.attempt == 2));
         assert_eq!(s.expire(10_000), 2);
         assert_eq!(s.counts().ready, 2, "two attempts of three: still ready");
+    }
+
+    #[test]
+    fn releases_never_pass_the_attempt_cap() {
+        // Each release counts as an attempt, but never parks the job: the release of its last attempt
+        // does not count (the next lease was attempt 4 of 3, before, and its expiry parked the job
+        // with 4 attempts).
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 1);
+        let mut seen = Vec::new();
+        for _ in 0..5 {
+            let l = s.lease(1, 0, 1, &none());
+            seen.push(l[0].attempt);
+            assert_eq!(s.release(1, &[l[0].job]), 1);
+        }
+        assert_eq!(seen, [1, 2, 3, 3, 3]);
+        let l = s.lease(1, 0, 1, &none());
+        assert_eq!(s.expire(l[0].deadline), 1);
+        assert!(matches!(
+            s.state(l[0].job),
+            Some(JobState::Failed { attempts: 3, .. })
+        ));
     }
 
     #[test]
