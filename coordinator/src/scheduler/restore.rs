@@ -51,7 +51,6 @@ impl Scheduler {
         let mut touched = Vec::new();
         for (k, st) in known {
             if (k.chain as usize) < chains.len() && k.speed < speeds {
-                touched.push(chains[k.chain as usize]);
                 let st = match st {
                     JobState::Done { .. } | JobState::Failed { .. } => st,
                     JobState::Ready { attempts } => JobState::Ready { attempts },
@@ -67,6 +66,11 @@ impl Scheduler {
                     }
                     JobState::Waiting | JobState::Skipped => JobState::Waiting,
                 };
+                // A record with a result or an attempt stays released (a voided lease is not an
+                // attempt: counting it made the releases depend on the restarts).
+                if !matches!(st, JobState::Waiting | JobState::Ready { attempts: 0 }) {
+                    touched.push(chains[k.chain as usize]);
+                }
                 s.set(k, st);
             }
         }
@@ -141,6 +145,58 @@ impl Scheduler {
 mod tests {
     use crate::scheduler::testing::{none, policy};
     use crate::scheduler::*;
+
+    #[test]
+    fn a_voided_lease_keeps_no_held_record_released() {
+        // Adaptive, pilot 2 of at most 4 records: record 3 was leased (attempt 1) when the
+        // coordinator stopped. The restart voids the lease, which is not an attempt, so record 3 is
+        // held again; and so it stays whatever the store kept of the voided lease (its holder while
+        // the job is ready, nothing once a later restart left it waiting). Record 3 was released
+        // after the first restart and held after the second, before.
+        let plan = AdaptivePlan {
+            rule: wvbi_core::config::AdaptiveRecords {
+                pilot: 2,
+                target_w95: 0.3,
+                max: 4,
+                rule: wvbi_core::stats::RecordsRule::Eq9,
+            },
+            speeds_kmh: vec![20.0, 40.0],
+            seeds: vec![7],
+            replicates: 100,
+        };
+        let chains: Vec<(u32, u64)> = (0..4).map(|r| (0, r)).collect();
+        let k = JobKey { chain: 3, speed: 0 };
+        let stored = [
+            vec![(
+                k,
+                JobState::Leased {
+                    worker: 4,
+                    attempt: 1,
+                    deadline: 9,
+                },
+            )],
+            vec![(k, JobState::Ready { attempts: 0 })],
+            vec![],
+        ];
+        for known in stored {
+            let s = Scheduler::restore_adaptive(
+                policy(true),
+                vec![0],
+                2,
+                &chains,
+                known.clone(),
+                Some(plan.clone()),
+            );
+            assert_eq!(s.adaptive_status(0).unwrap().released, 2, "{known:?}");
+            assert_eq!(s.state(k), Some(&JobState::Waiting));
+            assert_eq!(s.audit(), Ok(()));
+        }
+        // An attempt that counts keeps it released.
+        let known = vec![(k, JobState::Ready { attempts: 1 })];
+        let s = Scheduler::restore_adaptive(policy(true), vec![0], 2, &chains, known, Some(plan));
+        assert_eq!(s.adaptive_status(0).unwrap().released, 4);
+        assert_eq!(s.state(k), Some(&JobState::Ready { attempts: 1 }));
+    }
 
     #[test]
     fn restore_resumes_ladders_and_journals_changes() {
