@@ -297,7 +297,7 @@ impl Scheduler {
             }
             let k = JobKey { chain, speed: sp };
             if let Some(JobState::Waiting) = self.job(k) {
-                let attempts = self.restored_attempts.get(&k).copied().unwrap_or(0);
+                let attempts = self.restored_attempts.remove(&k).unwrap_or(0);
                 self.set(k, JobState::Ready { attempts });
                 self.push_ready(k);
             }

@@ -98,7 +98,7 @@ impl Scheduler {
                     if self.policy.stop_at_first_accident && !self.is_held(sc, r) {
                         if let Some(JobState::Waiting) = self.job(JobKey { chain, speed: sp }) {
                             let k = JobKey { chain, speed: sp };
-                            let attempts = self.restored_attempts.get(&k).copied().unwrap_or(0);
+                            let attempts = self.restored_attempts.remove(&k).unwrap_or(0);
                             self.set(k, JobState::Ready { attempts });
                             self.push_ready(k);
                         }

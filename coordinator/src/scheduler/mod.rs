@@ -57,7 +57,9 @@ pub struct Scheduler {
     counts: StateCounts,
     changed_jobs: Vec<JobKey>,
     changed_chains: Vec<u32>,
-    /// Attempts of waiting jobs while [`Scheduler::restore`] walks the ladders.
+    /// Attempts of waiting jobs that had some ([`Scheduler::restore`] leaves them waiting for their
+    /// ladder or the adaptive design): kept until the job is released, so that the store keeps them
+    /// too ([`Scheduler::waiting_attempts`]).
     restored_attempts: HashMap<JobKey, u32>,
     /// The workers whose leases of a job ended without a result (expired, or voided by a restart),
     /// for jobs that have no result yet ([`EndedLeases`]).
@@ -214,6 +216,11 @@ impl Scheduler {
         let old = std::mem::replace(&mut self.jobs[i], st);
         *self.counts.get_mut(old.kind()) -= 1;
         self.changed_jobs.push(job);
+    }
+
+    /// The attempts of a waiting job: those it had when a restore left it waiting (0 for most).
+    pub fn waiting_attempts(&self, job: JobKey) -> u32 {
+        self.restored_attempts.get(&job).copied().unwrap_or(0)
     }
 
     /// V_c of a chain once its ladder has decided it.

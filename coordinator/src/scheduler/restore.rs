@@ -116,7 +116,6 @@ impl Scheduler {
         for sc in 0..n_sc as u32 {
             s.adaptive_step(sc);
         }
-        s.restored_attempts.clear();
         s
     }
 

@@ -337,7 +337,10 @@ impl Farm {
                 Some(JobState::Failed { attempts, error }) => {
                     (Some(*attempts), None, None, Some(error.clone()))
                 }
-                // Waiting, done, skipped: the stored attempt count stays.
+                // A waiting job's count is the scheduler's: a lease that a restart voided before
+                // its ladder left the job waiting is not an attempt, though the store counted it.
+                Some(JobState::Waiting) => (Some(self.sched.waiting_attempts(k)), None, None, None),
+                // Done, skipped: the stored attempt count stays.
                 _ => (None, None, None, None),
             };
             w.jobs.push(JobUpdate {
@@ -513,5 +516,32 @@ mod tests {
             .await
             .unwrap()
             .is_empty());
+    }
+
+    #[tokio::test]
+    async fn a_voided_lease_that_its_ladder_leaves_waiting_is_no_attempt() {
+        // One attempt allowed. 20 mph is leased when the coordinator stops, and the campaign comes
+        // back with 10 mph below it: 20 waits for 10, and its voided lease is no attempt, in the
+        // store too (which kept the lease's count for the waiting job, before: after one more
+        // restart, 20 was leased under attempt 2 of 1).
+        let store = MemoryStore::new();
+        let mut farm = start(&store, 20, 1).await;
+        let l = farm.sched.lease(1, 0, 1, &HashSet::new());
+        assert_eq!(l[0].attempt, 1);
+        let mut w = WriteSet::default();
+        farm.drain(&mut w);
+        store.commit(w).await.unwrap();
+        let farm = start(&store, 10, 1).await;
+        let twenty = JobKey {
+            chain: farm.sched.chain(0, 0).unwrap(),
+            speed: 1,
+        };
+        assert_eq!(farm.sched.state(twenty), Some(&JobState::Waiting));
+        let mut farm = start(&store, 10, 1).await;
+        let l = farm.sched.lease(2, 0, 1, &HashSet::new());
+        assert_eq!((l[0].job.speed, l[0].attempt), (0, 1));
+        farm.sched.complete(l[0].job, 0.5);
+        let l = farm.sched.lease(2, 0, 1, &HashSet::new());
+        assert_eq!((l[0].job, l[0].attempt), (twenty, 1));
     }
 }
