@@ -247,7 +247,10 @@ impl Scheduler {
         }
     }
 
-    /// Puts parked failed jobs back in the queue with fresh attempts (`wvbi retry --failed`).
+    /// Puts parked failed jobs back in the queue with fresh attempts (`wvbi retry --failed`). With
+    /// `stop_at_first_accident` their ladders decide when: at once, unless an extension added speeds
+    /// below one since it was parked (it waits for them to come back safe, and is skipped above an
+    /// accident), as for any rung.
     pub fn retry_failed(&mut self) -> usize {
         let n = self.speeds.max(1) as usize;
         let failed: Vec<JobKey> = self
@@ -261,7 +264,18 @@ impl Scheduler {
             })
             .collect();
         for k in &failed {
-            self.requeue(*k, 0, String::new());
+            if self.policy.stop_at_first_accident {
+                self.restored_attempts.remove(k);
+                self.set(*k, JobState::Waiting);
+            } else {
+                self.requeue(*k, 0, String::new());
+            }
+        }
+        if self.policy.stop_at_first_accident {
+            let chains: std::collections::BTreeSet<u32> = failed.iter().map(|k| k.chain).collect();
+            for chain in chains {
+                self.advance_ladder(chain);
+            }
         }
         failed.len()
     }
@@ -378,6 +392,52 @@ mod tests {
             s.state(l[0].job),
             Some(JobState::Failed { attempts: 3, .. })
         ));
+    }
+
+    #[test]
+    fn a_retried_rung_waits_for_the_rungs_an_extension_added_below_it() {
+        // Rung 1 (30 mph) was parked; the campaign came back with 10 and 20 mph below it (rungs 0
+        // and 1 now; 30 mph is rung 2). A retry releases it only once they came back safe (it was
+        // ready at once, before, and ran before them).
+        let known = [(
+            JobKey { chain: 0, speed: 2 },
+            JobState::Failed {
+                attempts: 3,
+                error: "diverged".into(),
+            },
+        )];
+        let mut s = Scheduler::restore(policy(true), vec![0], 4, &[(0, 0)], known);
+        assert_eq!(s.retry_failed(), 1);
+        assert_eq!(
+            s.state(JobKey { chain: 0, speed: 2 }),
+            Some(&JobState::Waiting)
+        );
+        assert_eq!(s.audit(), Ok(()));
+        for (rung, eta) in [(0, 0.2), (1, 0.4)] {
+            let l = s.lease(1, 0, 5, &none());
+            assert_eq!(l.iter().map(|l| l.job.speed).collect::<Vec<_>>(), [rung]);
+            s.complete(l[0].job, eta);
+        }
+        let l = s.lease(1, 0, 5, &none());
+        assert_eq!((l[0].job.speed, l[0].attempt), (2, 1));
+        // Above an accident, a retried rung is skipped.
+        let known = [
+            (JobKey { chain: 0, speed: 0 }, JobState::Done { eta_g: 1.5 }),
+            (
+                JobKey { chain: 0, speed: 2 },
+                JobState::Failed {
+                    attempts: 3,
+                    error: "diverged".into(),
+                },
+            ),
+        ];
+        let mut s = Scheduler::restore(policy(true), vec![0], 4, &[(0, 0)], known);
+        assert_eq!(s.retry_failed(), 1);
+        assert_eq!(
+            s.state(JobKey { chain: 0, speed: 2 }),
+            Some(&JobState::Skipped)
+        );
+        assert!(s.finished());
     }
 
     #[test]
