@@ -114,8 +114,8 @@ impl Scheduler {
     }
 
     /// Hands back jobs a worker leased and will not finish (it is shutting down): they are ready again at
-    /// once (the next lease is a new attempt, but a release never parks a job). Returns how many were
-    /// released.
+    /// once (the next lease is a new attempt, but a release never parks a job, so a release of the
+    /// last attempt does not count: no lease passes `max_attempts`). Returns how many were released.
     pub fn release(&mut self, worker: u64, jobs: &[JobKey]) -> usize {
         let mut n = 0;
         for &j in jobs {
@@ -126,7 +126,13 @@ impl Scheduler {
                 if w == worker {
                     self.not_adoptable(j);
                     self.drop_deadline(j);
-                    self.set(j, JobState::Ready { attempts: attempt });
+                    let last = self.policy.max_attempts.saturating_sub(1);
+                    self.set(
+                        j,
+                        JobState::Ready {
+                            attempts: attempt.min(last),
+                        },
+                    );
                     self.push_ready(j);
                     n += 1;
                 }
@@ -241,7 +247,10 @@ impl Scheduler {
         }
     }
 
-    /// Puts parked failed jobs back in the queue with fresh attempts (`wvbi retry --failed`).
+    /// Puts parked failed jobs back in the queue with fresh attempts (`wvbi retry --failed`). With
+    /// `stop_at_first_accident` their ladders decide when: at once, unless an extension added speeds
+    /// below one since it was parked (it waits for them to come back safe, and is skipped above an
+    /// accident), as for any rung.
     pub fn retry_failed(&mut self) -> usize {
         let n = self.speeds.max(1) as usize;
         let failed: Vec<JobKey> = self
@@ -255,7 +264,18 @@ impl Scheduler {
             })
             .collect();
         for k in &failed {
-            self.requeue(*k, 0, String::new());
+            if self.policy.stop_at_first_accident {
+                self.restored_attempts.remove(k);
+                self.set(*k, JobState::Waiting);
+            } else {
+                self.requeue(*k, 0, String::new());
+            }
+        }
+        if self.policy.stop_at_first_accident {
+            let chains: std::collections::BTreeSet<u32> = failed.iter().map(|k| k.chain).collect();
+            for chain in chains {
+                self.advance_ladder(chain);
+            }
         }
         failed.len()
     }
@@ -351,6 +371,73 @@ mod tests {
         assert!(l2.iter().all(|x| x.attempt == 2));
         assert_eq!(s.expire(10_000), 2);
         assert_eq!(s.counts().ready, 2, "two attempts of three: still ready");
+    }
+
+    #[test]
+    fn releases_never_pass_the_attempt_cap() {
+        // Each release counts as an attempt, but never parks the job: the release of its last attempt
+        // does not count (the next lease was attempt 4 of 3, before, and its expiry parked the job
+        // with 4 attempts).
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 1);
+        let mut seen = Vec::new();
+        for _ in 0..5 {
+            let l = s.lease(1, 0, 1, &none());
+            seen.push(l[0].attempt);
+            assert_eq!(s.release(1, &[l[0].job]), 1);
+        }
+        assert_eq!(seen, [1, 2, 3, 3, 3]);
+        let l = s.lease(1, 0, 1, &none());
+        assert_eq!(s.expire(l[0].deadline), 1);
+        assert!(matches!(
+            s.state(l[0].job),
+            Some(JobState::Failed { attempts: 3, .. })
+        ));
+    }
+
+    #[test]
+    fn a_retried_rung_waits_for_the_rungs_an_extension_added_below_it() {
+        // Rung 1 (30 mph) was parked; the campaign came back with 10 and 20 mph below it (rungs 0
+        // and 1 now; 30 mph is rung 2). A retry releases it only once they came back safe (it was
+        // ready at once, before, and ran before them).
+        let known = [(
+            JobKey { chain: 0, speed: 2 },
+            JobState::Failed {
+                attempts: 3,
+                error: "diverged".into(),
+            },
+        )];
+        let mut s = Scheduler::restore(policy(true), vec![0], 4, &[(0, 0)], known);
+        assert_eq!(s.retry_failed(), 1);
+        assert_eq!(
+            s.state(JobKey { chain: 0, speed: 2 }),
+            Some(&JobState::Waiting)
+        );
+        assert_eq!(s.audit(), Ok(()));
+        for (rung, eta) in [(0, 0.2), (1, 0.4)] {
+            let l = s.lease(1, 0, 5, &none());
+            assert_eq!(l.iter().map(|l| l.job.speed).collect::<Vec<_>>(), [rung]);
+            s.complete(l[0].job, eta);
+        }
+        let l = s.lease(1, 0, 5, &none());
+        assert_eq!((l[0].job.speed, l[0].attempt), (2, 1));
+        // Above an accident, a retried rung is skipped.
+        let known = [
+            (JobKey { chain: 0, speed: 0 }, JobState::Done { eta_g: 1.5 }),
+            (
+                JobKey { chain: 0, speed: 2 },
+                JobState::Failed {
+                    attempts: 3,
+                    error: "diverged".into(),
+                },
+            ),
+        ];
+        let mut s = Scheduler::restore(policy(true), vec![0], 4, &[(0, 0)], known);
+        assert_eq!(s.retry_failed(), 1);
+        assert_eq!(
+            s.state(JobKey { chain: 0, speed: 2 }),
+            Some(&JobState::Skipped)
+        );
+        assert!(s.finished());
     }
 
     #[test]

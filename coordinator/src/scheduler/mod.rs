@@ -17,6 +17,7 @@
 //! - `state.rs`: jobs, their states and store codes, counts, settings.
 
 mod adaptive;
+mod audit;
 mod ladder;
 mod lease;
 pub mod order;
@@ -56,7 +57,9 @@ pub struct Scheduler {
     counts: StateCounts,
     changed_jobs: Vec<JobKey>,
     changed_chains: Vec<u32>,
-    /// Attempts of waiting jobs while [`Scheduler::restore`] walks the ladders.
+    /// Attempts of waiting jobs that had some ([`Scheduler::restore`] leaves them waiting for their
+    /// ladder or the adaptive design): kept until the job is released, so that the store keeps them
+    /// too ([`Scheduler::waiting_attempts`]).
     restored_attempts: HashMap<JobKey, u32>,
     /// The workers whose leases of a job ended without a result (expired, or voided by a restart),
     /// for jobs that have no result yet ([`EndedLeases`]).
@@ -215,6 +218,11 @@ impl Scheduler {
         self.changed_jobs.push(job);
     }
 
+    /// The attempts of a waiting job: those it had when a restore left it waiting (0 for most).
+    pub fn waiting_attempts(&self, job: JobKey) -> u32 {
+        self.restored_attempts.get(&job).copied().unwrap_or(0)
+    }
+
     /// V_c of a chain once its ladder has decided it.
     pub fn critical_speed(&self, chain: u32) -> Option<CriticalSpeed> {
         self.critical.get(&chain).copied()
@@ -225,9 +233,12 @@ impl Scheduler {
         self.counts
     }
 
-    /// Whether nothing is left to run (jobs an adaptive design holds back do not run).
+    /// Whether nothing is left that can run: no job is ready or leased. The jobs still waiting are
+    /// then those an adaptive design holds back and, with `stop_at_first_accident`, the rungs above
+    /// a rung parked as failed, which run only after `wvbi retry --failed` (as without early
+    /// stopping, where a parked job is all that is left of its ladder).
     pub fn finished(&self) -> bool {
-        self.counts.open() == self.held_jobs()
+        self.counts.ready + self.counts.leased == 0
     }
 }
 
@@ -266,5 +277,28 @@ mod tests {
         s.grow_quota(0, 2); // never lowers
         assert_eq!(s.counts().ready, 2, "records 1 and 2 released");
         assert!(s.chain(0, 2).is_some() && s.chain(0, 3).is_none());
+    }
+
+    #[test]
+    fn a_parked_rung_does_not_keep_the_campaign_from_finishing() {
+        // With early stopping, the rungs above a parked rung wait for `wvbi retry --failed`: once
+        // nothing else can run, the campaign is finished (it was never, before: `wvbi run` waited
+        // for ever).
+        let mut s = Scheduler::new(policy(true), vec![0], vec![2], 3);
+        let l = s.lease(1, 0, 2, &none());
+        assert_eq!(l.len(), 2);
+        s.fail(l[0].job, 1, 1, "diverged".into(), false);
+        assert!(!s.finished(), "record 1 still runs");
+        s.complete(l[1].job, 1.5);
+        assert_eq!((s.counts().waiting, s.counts().failed), (2, 1));
+        assert!(s.finished());
+        assert_eq!(s.audit(), Ok(()));
+        // A retry puts the parked rung back: not finished until its ladder is.
+        assert_eq!(s.retry_failed(), 1);
+        assert!(!s.finished());
+        let l = s.lease(1, 0, 2, &none());
+        s.complete(l[0].job, 1.2);
+        assert!(s.finished());
+        assert_eq!(s.counts().skipped, 4, "rungs 1 and 2 of both records");
     }
 }
