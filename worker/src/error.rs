@@ -31,4 +31,7 @@ pub enum WorkerError {
     /// The campaign's modal model cannot be read or built.
     #[error(transparent)]
     Modal(#[from] ModalError),
+    /// The test-only fault-injection variable is malformed ([`crate::fault`]).
+    #[error("{0}")]
+    Faults(String),
 }

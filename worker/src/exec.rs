@@ -30,6 +30,7 @@ use wvbi_core::wind::{WindGroup, WindModel};
 use wvbi_core::InputError;
 
 use crate::cache::{ByteSize, LruCache};
+use crate::fault::Faults;
 use crate::WorkerError;
 
 impl ByteSize for RecordInputs {
@@ -89,6 +90,9 @@ pub enum JobError {
     Speed { speed_m_s: f64 },
     #[error("the solver panicked: {message}")]
     Panic { message: String },
+    /// Made to fail by the test-only fault injection ([`crate::fault`]).
+    #[error("fault injection: this job is made to fail ({var}={spec})", var = crate::fault::FAIL_JOBS_VAR)]
+    Injected { spec: String },
 }
 
 impl JobError {
@@ -101,6 +105,8 @@ impl JobError {
             | JobError::SeedMismatch { .. }
             | JobError::Speed { .. }
             | JobError::Panic { .. } => false,
+            // As a worker-local fault would be, so the attempt cap is what parks it.
+            JobError::Injected { .. } => true,
         }
     }
 }
@@ -239,6 +245,7 @@ pub struct Executor {
     models: OnceCache<(i64, i64), WindModel, InputError>,
     inputs: OnceCache<InputKey, RecordInputs, InputError>,
     roads: OnceCache<(i64, u64), RoadProfile, Infallible>,
+    faults: Faults,
 }
 
 impl Executor {
@@ -247,7 +254,16 @@ impl Executor {
         let campaign = sources.build()?;
         let modal = job::campaign_modal_model(&campaign)?;
         let samples = record_samples(&campaign);
+        let faults = Faults::from_env().map_err(WorkerError::Faults)?;
+        if faults.any() {
+            tracing::warn!(
+                "fault injection is on ({}={}): matching jobs fail on purpose",
+                crate::fault::FAIL_JOBS_VAR,
+                faults.spec()
+            );
+        }
         Ok(Executor {
+            faults,
             samples,
             models: OnceCache::new(usize::MAX / 4),
             inputs: OnceCache::new(cache_bytes * 7 / 8),
@@ -379,6 +395,11 @@ impl Executor {
         if !(j.speed_m_s > 0.0 && j.speed_m_s < 150.0) {
             return Err(JobError::Speed {
                 speed_m_s: j.speed_m_s,
+            });
+        }
+        if self.faults.fails(sc, j.record, j.speed_m_s) {
+            return Err(JobError::Injected {
+                spec: self.faults.spec().to_string(),
             });
         }
         let inputs = self.record_inputs(sc, j.record)?;
