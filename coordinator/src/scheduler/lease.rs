@@ -3,12 +3,15 @@
 //! O(expired) instead of a scan of every job); a heartbeat extends it, or adopts a ready job its worker
 //! is still running; a release hands it back at once; an expired lease or a retryable failure returns
 //! the job to the queue with its attempt count, and after `max_attempts` attempts it is parked as failed
-//! with its last error. Which ready jobs a lease takes is the lease order's choice ([`super::order`]).
+//! with its last error (after an expiry, with the error a worker last reported for it, if any). Which ready jobs a lease takes is the lease order's choice ([`super::order`]).
 
 use std::collections::HashSet;
 
 use super::order::{pick_order, LeaseView};
 use super::{EndedLeases, JobKey, JobState, Lease, Millis, Scheduler};
+
+/// The error of a job whose lease expired.
+const LEASE_EXPIRED: &str = "lease expired";
 
 impl Scheduler {
     /// Leases up to `max` ready jobs to `worker`, in the campaign's lease order (by default those on
@@ -158,7 +161,7 @@ impl Scheduler {
                 if *deadline == d {
                     let (worker, attempt) = (*worker, *attempt);
                     self.lease_ended(job, worker);
-                    self.requeue(job, attempt, "lease expired".into());
+                    self.requeue(job, attempt, LEASE_EXPIRED.into());
                     n += 1;
                 }
             }
@@ -171,6 +174,12 @@ impl Scheduler {
     fn requeue(&mut self, job: JobKey, attempts: u32, error: String) {
         self.drop_deadline(job);
         if attempts >= self.policy.max_attempts {
+            let error = match self.reported_errors.remove(&job) {
+                Some(e) if error == LEASE_EXPIRED => {
+                    format!("{LEASE_EXPIRED}; an earlier attempt failed: {e}")
+                }
+                _ => error,
+            };
             self.set(job, JobState::Failed { attempts, error });
         } else {
             self.set(job, JobState::Ready { attempts });
@@ -237,6 +246,7 @@ impl Scheduler {
             }) if *a == attempt && *w == worker => {
                 self.not_adoptable(job);
                 let attempts = if retryable {
+                    self.reported_errors.insert(job, error.clone());
                     attempt
                 } else {
                     self.policy.max_attempts
@@ -326,6 +336,40 @@ mod tests {
         assert!(s.lease(9, 10_000, 1, &none()).is_empty());
         assert_eq!(s.retry_failed(), 1);
         assert_eq!(s.lease(9, 10_000, 1, &none())[0].attempt, 1);
+    }
+
+    #[test]
+    fn a_job_parked_by_an_expiry_keeps_the_error_reported_before() {
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 1);
+        let job = JobKey { chain: 0, speed: 0 };
+        let l = s.lease(1, 0, 1, &none());
+        s.fail(job, 1, l[0].attempt, "boom".into(), true);
+        let l = s.lease(2, 10, 1, &none());
+        assert_eq!(l[0].attempt, 2);
+        s.fail(job, 2, 2, "boom again".into(), true);
+        let l = s.lease(1, 20, 1, &none());
+        assert_eq!(l[0].attempt, 3);
+        assert_eq!(s.expire(20 + 60_000), 1);
+        assert_eq!(
+            s.state(job),
+            Some(&JobState::Failed {
+                attempts: 3,
+                error: "lease expired; an earlier attempt failed: boom again".into()
+            })
+        );
+        // Without a reported error, an expiry says only that.
+        let mut s = Scheduler::new(policy(true), vec![0], vec![1], 1);
+        for t in [0, 100_000, 200_000] {
+            s.lease(1, t, 1, &none());
+            assert_eq!(s.expire(t + 60_000), 1);
+        }
+        assert_eq!(
+            s.state(job),
+            Some(&JobState::Failed {
+                attempts: 3,
+                error: "lease expired".into()
+            })
+        );
     }
 
     #[test]

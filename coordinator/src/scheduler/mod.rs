@@ -61,6 +61,10 @@ pub struct Scheduler {
     /// ladder or the adaptive design): kept until the job is released, so that the store keeps them
     /// too ([`Scheduler::waiting_attempts`]).
     restored_attempts: HashMap<JobKey, u32>,
+    /// The error a worker last reported for a job its failure sent back to the queue, so that a job
+    /// parked by a later lease expiry still says why its earlier attempts failed. Memory only: a
+    /// restart forgets it (the parked job then says only that its lease expired).
+    reported_errors: HashMap<JobKey, String>,
     /// The workers whose leases of a job ended without a result (expired, or voided by a restart),
     /// for jobs that have no result yet ([`EndedLeases`]).
     ended: HashMap<JobKey, EndedLeases>,
@@ -127,6 +131,7 @@ impl Scheduler {
             changed_jobs: Vec::new(),
             changed_chains: Vec::new(),
             restored_attempts: HashMap::new(),
+            reported_errors: HashMap::new(),
             ended: HashMap::new(),
             adaptive: plan.map(|p| adaptive::Adaptive::new(p, quota.len())),
         };
