@@ -28,6 +28,7 @@ mod simulate;
 mod simulate_plot;
 mod stats;
 mod status;
+mod verify;
 
 use std::path::PathBuf;
 
@@ -113,6 +114,9 @@ enum Command {
     Retry(retry::RetryArgs),
     /// A consistent copy of a campaign database, also while a coordinator runs on it.
     Backup(retry::BackupArgs),
+    /// Check a campaign database: SQLite's integrity and foreign-key checks, and that results, job
+    /// states and critical speeds agree (exit status 1 when a problem is found).
+    Verify(verify::VerifyArgs),
     /// Shell completions generated from this command line, on stdout: `wvbi completions bash >
     /// ~/.local/share/bash-completion/completions/wvbi` (zsh: a `_wvbi` file on $fpath; fish:
     /// ~/.config/fish/completions/wvbi.fish).
@@ -663,6 +667,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Failed(a) => results::failed(a),
         Command::Retry(a) => retry::retry(a),
         Command::Backup(a) => retry::backup(a),
+        Command::Verify(a) => verify::verify(a),
     }
 }
 

@@ -21,6 +21,7 @@ mod statistics;
 #[cfg(test)]
 mod suite;
 mod types;
+mod verify;
 mod writer;
 
 use std::future::Future;
@@ -33,6 +34,7 @@ pub use memory::MemoryStore;
 pub use sqlite::{default_db, SqliteStore};
 pub use statistics::{sample_sha256, SampleFingerprint, ScenarioStatistics, CURVE_FORMAT};
 pub use types::*;
+pub use verify::Verification;
 use wvbi_core::config::{Campaign, CampaignSources};
 
 /// A commit that was queued; it resolves once the write set is durable.

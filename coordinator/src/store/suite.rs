@@ -836,3 +836,70 @@ pub(super) async fn statistics_round_trip(s: &dyn CampaignStore) {
         [two_b]
     );
 }
+
+/// `SqliteStore::verify` finds a sound database sound and names each broken invariant.
+#[tokio::test]
+async fn verify_finds_a_sound_database_sound_and_names_each_broken_invariant() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = SqliteStore::open_coordinator(&dir.path().join("v.wvbi.sqlite"))
+        .await
+        .expect("open");
+    applied(&s, 2).await;
+    let mut w = WriteSet {
+        workers: vec![worker(1)],
+        ..Default::default()
+    };
+    w.jobs.push(update(4, StateKind::Done));
+    w.results.push(result(4, 0.75, 1));
+    s.commit(w).await.expect("commit");
+    let v = s.verify().await.expect("verify");
+    assert_eq!(v.integrity_check, ["ok"]);
+    assert_eq!(v.problems(), Vec::<String>::new());
+    assert_eq!((v.results, v.critical_speeds), (1, 0));
+    assert!(v.jobs > 5, "{v:?}");
+
+    // Job 4 back to ready with its result kept, job 5 done without one, and a V_c for chain 1 whose
+    // jobs all wait.
+    for sql in [
+        "UPDATE jobs SET state = 'ready' WHERE id = 4",
+        "UPDATE jobs SET state = 'done' WHERE id = 5",
+    ] {
+        sqlx::query(sql).execute(s.pool()).await.expect(sql);
+    }
+    let w = WriteSet {
+        critical: vec![CriticalRow {
+            chain_id: 1,
+            value: Some(CriticalValue {
+                m_s: 8.9408,
+                kmh: 32.18688,
+                speed: Some(20.0),
+                censored: false,
+                first_accident_kmh: Some(48.28032),
+                governing: Some(Governing::Overturning),
+            }),
+        }],
+        ..Default::default()
+    };
+    s.commit(w).await.expect("commit");
+    let v = s.verify().await.expect("verify");
+    assert_eq!(
+        (
+            v.done_without_result,
+            v.result_of_unfinished_job,
+            v.vc_of_undecided_chain,
+            v.foreign_key_violations
+        ),
+        (1, 1, 1, 0),
+        "{v:?}"
+    );
+    assert_eq!(
+        v.problems(),
+        [
+            "1 job is marked done but has no result",
+            "1 result belongs to a job not marked done",
+            "1 critical speed belongs to a chain with jobs still to run (the next start of the \
+             coordinator clears it)",
+        ]
+    );
+    s.close().await;
+}
