@@ -15,30 +15,57 @@ pub fn root() -> PathBuf {
         .to_path_buf()
 }
 
-/// Builds binary `bin` of package `package` with the profile of this test and returns its path.
-fn build(package: &str, bin: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>")
-        .to_path_buf();
-    let release = profile_dir.file_name().is_some_and(|n| n == "release");
-    let mut cmd = Command::new(env!("CARGO"));
-    cmd.args(["build", "-q", "-p", package, "--bin", bin])
-        .current_dir(root());
-    if release {
-        cmd.arg("--release");
-    }
-    let status = cmd.status().expect("cargo runs");
-    assert!(status.success(), "building {bin} failed");
-    profile_dir.join(bin)
+/// The workspace's binaries (`wvbi`, `wvbi-worker`) with the profile of this test: their folder,
+/// `target/<profile>`, after one `cargo build --workspace --tests --bins` per test process.
+///
+/// Under `cargo test --workspace` that build finds everything fresh and takes seconds: it asks for the
+/// same units as the test run (the same packages, targets and so the same unified features). A
+/// narrower build (`-p wvbi-coordinator --bin wvbi`) resolves other features for shared dependencies
+/// and rebuilds them, minutes on two cores. Run alone (`cargo test -p wvbi-tests`) it builds what the
+/// workspace's tests need once.
+fn binaries() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test executable path");
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>")
+            .to_path_buf();
+        let release = profile_dir.file_name().is_some_and(|n| n == "release");
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.args(["build", "-q", "--workspace", "--tests", "--bins"])
+            .current_dir(root());
+        if release {
+            cmd.arg("--release");
+        }
+        // Cargo gives this test process the variables of its package (CARGO_MANIFEST_DIR,
+        // CARGO_PKG_*, …). The cargo that built the workspace did not have them, and a dependency's
+        // build script that watches one (ring's: `rerun-if-env-changed=CARGO_MANIFEST_DIR`) would
+        // make this build rerun it and rebuild everything above it.
+        for (key, _) in std::env::vars_os() {
+            let k = key.to_string_lossy();
+            if k.starts_with("CARGO_PKG_")
+                || k.starts_with("CARGO_MANIFEST_")
+                || k.starts_with("CARGO_BIN_")
+                || k.starts_with("CARGO_CRATE_")
+                || k == "CARGO_PRIMARY_PACKAGE"
+                || k == "CARGO_TARGET_TMPDIR"
+                || k == "OUT_DIR"
+            {
+                cmd.env_remove(&key);
+            }
+        }
+        let status = cmd.status().expect("cargo runs");
+        assert!(status.success(), "building the workspace's binaries failed");
+        profile_dir
+    })
 }
 
 /// Path of the `wvbi` binary of the same profile as this test, built on first use.
 pub fn wvbi() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| build("wvbi-coordinator", "wvbi"))
+    BIN.get_or_init(|| binaries().join("wvbi"))
 }
 
 pub fn run(args: &[&str]) -> std::process::Output {
@@ -64,7 +91,7 @@ pub fn run_own_bridge(db: &str) -> std::process::Output {
 /// Path of the `wvbi-worker` binary of the same profile as this test, built on first use.
 pub fn wvbi_worker() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| build("wvbi-worker", "wvbi-worker"))
+    BIN.get_or_init(|| binaries().join("wvbi-worker"))
 }
 
 /// Runs `wvbi` in `dir`.
