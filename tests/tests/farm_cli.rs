@@ -7,42 +7,15 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{ok, run_in, tiny_campaign, tiny_matrix, worker, wvbi, wvbi_worker};
-
-/// Rows of `wvbi results --csv` keyed by (β, lane, gust, vehicle, record, speed), with the columns that
-/// must not depend on who computed a result or when (η maxima with where and when, mode, steps, seeds).
-fn physics_rows(csv: &str) -> BTreeMap<String, String> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
-    let key_cols: Vec<usize> = ["beta_deg", "lane", "u3s_m_s", "vehicle", "record", "speed"]
-        .iter()
-        .map(|c| col(c))
-        .collect();
-    let skip: Vec<usize> = ["job_id", "attempt", "worker_id", "wall_time_ms"]
-        .iter()
-        .map(|c| col(c))
-        .collect();
-    let mut out = BTreeMap::new();
-    for l in lines {
-        let f: Vec<&str> = l.split(',').collect();
-        assert_eq!(f.len(), header.len(), "row `{l}`");
-        let key: Vec<&str> = key_cols.iter().map(|&i| f[i]).collect();
-        let val: Vec<&str> = (0..f.len())
-            .filter(|i| !skip.contains(i) && !key_cols.contains(i))
-            .map(|i| f[i])
-            .collect();
-        let prev = out.insert(key.join(","), val.join(","));
-        assert!(prev.is_none(), "a job appears twice: {l}");
-    }
-    out
-}
+use common::{
+    assert_same_as_reference, ok, physics_rows, reference_run, run_in, tiny_campaign, tiny_matrix,
+    worker, wvbi, wvbi_worker,
+};
 
 fn status(dir: &Path, db: &str) -> serde_json::Value {
     let s = ok(&run_in(dir, &["status", "--db", db, "--json"]));
@@ -284,18 +257,7 @@ fn kill9_of_a_worker_and_of_the_coordinator_loses_and_repeats_nothing() {
     let campaign = tiny_campaign(dir, "tiny", &tiny_matrix(8));
     let c = campaign.to_str().unwrap();
     // The reference: one uninterrupted local run.
-    ok(&run_in(
-        dir,
-        &["run", c, "--db", "ref.sqlite", "--workers", "2", "--quiet"],
-    ));
-    let reference = physics_rows(&ok(&run_in(
-        dir,
-        &["results", "--db", "ref.sqlite", "--csv"],
-    )));
-    let ref_vc = ok(&run_in(
-        dir,
-        &["results", "--db", "ref.sqlite", "--vc", "--csv"],
-    ));
+    let (reference, ref_vc) = reference_run(dir, c, "ref.sqlite");
     assert!(reference.len() >= 30, "{} results", reference.len());
 
     let token = "e2e-secret-token";
@@ -324,23 +286,7 @@ fn kill9_of_a_worker_and_of_the_coordinator_loses_and_repeats_nothing() {
     assert!(wait_exit(&mut w2, 60).success());
     assert!(wait_exit(&mut w3, 60).success());
 
-    let csv = ok(&run_in(dir, &["results", "--db", "farm.sqlite", "--csv"]));
-    let got = physics_rows(&csv);
-    assert_eq!(got.len(), reference.len(), "none missing, none extra");
-    for (k, v) in &reference {
-        assert_eq!(
-            got.get(k),
-            Some(v),
-            "job {k}: identical η to the uninterrupted run"
-        );
-    }
-    assert_eq!(
-        ok(&run_in(
-            dir,
-            &["results", "--db", "farm.sqlite", "--vc", "--csv"]
-        )),
-        ref_vc
-    );
+    assert_same_as_reference(dir, "farm.sqlite", &reference, &ref_vc);
     let st = status(dir, "farm.sqlite");
     assert_eq!(st["jobs"]["failed"], 0);
     // One worker row per worker process: w2 registered again after the coordinator's restart with its

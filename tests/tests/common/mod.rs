@@ -142,3 +142,73 @@ pub fn worker(dir: &Path, addr: &str, token: &str) -> std::process::Child {
         .spawn()
         .expect("wvbi-worker starts")
 }
+
+/// Rows of `wvbi results --csv` keyed by (β, lane, gust, vehicle, record, speed), with the columns that
+/// must not depend on who computed a result or when (η maxima with where and when, mode, steps, seeds).
+pub fn physics_rows(csv: &str) -> std::collections::BTreeMap<String, String> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let key_cols: Vec<usize> = ["beta_deg", "lane", "u3s_m_s", "vehicle", "record", "speed"]
+        .iter()
+        .map(|c| col(c))
+        .collect();
+    let skip: Vec<usize> = ["job_id", "attempt", "worker_id", "wall_time_ms"]
+        .iter()
+        .map(|c| col(c))
+        .collect();
+    let mut out = std::collections::BTreeMap::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f.len(), header.len(), "row `{l}`");
+        let key: Vec<&str> = key_cols.iter().map(|&i| f[i]).collect();
+        let val: Vec<&str> = (0..f.len())
+            .filter(|i| !skip.contains(i) && !key_cols.contains(i))
+            .map(|i| f[i])
+            .collect();
+        let prev = out.insert(key.join(","), val.join(","));
+        assert!(prev.is_none(), "a job appears twice: {l}");
+    }
+    out
+}
+
+/// The reference of the farm tests: one uninterrupted local `wvbi run` of `campaign` (two solver
+/// threads) into `db` in `dir`; returns its [`physics_rows`] and its `results --vc --csv`.
+pub fn reference_run(
+    dir: &Path,
+    campaign: &str,
+    db: &str,
+) -> (std::collections::BTreeMap<String, String>, String) {
+    ok(&run_in(
+        dir,
+        &["run", campaign, "--db", db, "--workers", "2", "--quiet"],
+    ));
+    let rows = physics_rows(&ok(&run_in(dir, &["results", "--db", db, "--csv"])));
+    let vc = ok(&run_in(dir, &["results", "--db", db, "--vc", "--csv"]));
+    (rows, vc)
+}
+
+/// Asserts that database `db` in `dir` holds exactly the results of the reference (the same jobs, each
+/// with the same [`physics_rows`] columns) and the same V_c CSV; returns its `results --csv`.
+pub fn assert_same_as_reference(
+    dir: &Path,
+    db: &str,
+    reference: &std::collections::BTreeMap<String, String>,
+    ref_vc: &str,
+) -> String {
+    let csv = ok(&run_in(dir, &["results", "--db", db, "--csv"]));
+    let got = physics_rows(&csv);
+    assert_eq!(got.len(), reference.len(), "none missing, none extra");
+    for (k, v) in reference {
+        assert_eq!(
+            got.get(k),
+            Some(v),
+            "job {k}: identical η to the uninterrupted run"
+        );
+    }
+    assert_eq!(
+        ok(&run_in(dir, &["results", "--db", db, "--vc", "--csv"])),
+        ref_vc
+    );
+    csv
+}
