@@ -13,8 +13,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::{
-    assert_same_as_reference, ok, physics_rows, reference_run, run_in, tiny_campaign, tiny_matrix,
-    worker, wvbi, wvbi_worker,
+    assert_same_as_reference, ok, physics_rows, reference_run, run_in, serve, serve_with,
+    tiny_campaign, tiny_matrix, worker, wvbi, wvbi_worker,
 };
 
 fn status(dir: &Path, db: &str) -> serde_json::Value {
@@ -36,46 +36,6 @@ fn wait_for(what: &str, timeout_s: u64, mut cond: impl FnMut() -> bool) {
         );
         std::thread::sleep(Duration::from_millis(100));
     }
-}
-
-struct Serve {
-    child: Child,
-    addr: String,
-}
-
-fn serve(dir: &Path, campaign: &Path, db: &str, listen: &str, token: &str) -> Serve {
-    serve_with(dir, campaign, db, listen, token, &[])
-}
-
-/// [`serve`] with more arguments.
-fn serve_with(
-    dir: &Path,
-    campaign: &Path,
-    db: &str,
-    listen: &str,
-    token: &str,
-    extra: &[&str],
-) -> Serve {
-    let mut child = Command::new(wvbi())
-        .args(["serve"])
-        .arg(campaign)
-        .args(["--listen", listen, "--db", db, "--token", token])
-        .args(extra)
-        .current_dir(dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("wvbi serve starts");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().expect("stdout"))
-        .read_line(&mut line)
-        .expect("serve prints its address");
-    let addr = line.trim().to_string();
-    assert!(
-        addr.starts_with("127.0.0.1:") && !addr.ends_with(":0"),
-        "first line is the bound address, got `{addr}`"
-    );
-    Serve { child, addr }
 }
 
 fn wait_exit(child: &mut Child, timeout_s: u64) -> std::process::ExitStatus {

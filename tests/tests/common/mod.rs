@@ -239,3 +239,47 @@ pub fn assert_same_as_reference(
     );
     csv
 }
+
+/// A `wvbi serve` process and the address it printed.
+pub struct Serve {
+    pub child: std::process::Child,
+    pub addr: String,
+}
+
+/// `wvbi serve CAMPAIGN --listen LISTEN --db DB --token TOKEN` in `dir`, its stderr discarded; waits for
+/// the bound address it prints first.
+pub fn serve(dir: &Path, campaign: &Path, db: &str, listen: &str, token: &str) -> Serve {
+    serve_with(dir, campaign, db, listen, token, &[])
+}
+
+/// [`serve`] with more arguments.
+pub fn serve_with(
+    dir: &Path,
+    campaign: &Path,
+    db: &str,
+    listen: &str,
+    token: &str,
+    extra: &[&str],
+) -> Serve {
+    let mut child = Command::new(wvbi())
+        .args(["serve"])
+        .arg(campaign)
+        .args(["--listen", listen, "--db", db, "--token", token])
+        .args(extra)
+        .current_dir(dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("wvbi serve starts");
+    use std::io::BufRead;
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("serve prints its address");
+    let addr = line.trim().to_string();
+    assert!(
+        addr.starts_with("127.0.0.1:") && !addr.ends_with(":0"),
+        "first line is the bound address, got `{addr}`"
+    );
+    Serve { child, addr }
+}
