@@ -3,6 +3,7 @@
 //! in memory), the gRPC [`service`] shell and the coordinator's bearer [`token`]s.
 
 pub mod credentials;
+pub mod metrics;
 pub mod scheduler;
 pub mod service;
 pub mod store;

@@ -103,6 +103,7 @@ async fn fresh_service() -> (Service, Arc<MemoryStore>) {
         solver_version: wvbi_core::SOLVER_VERSION.to_string(),
         finished: watch::channel(finished).0,
         broken: watch::channel(None).0,
+        metrics: Default::default(),
     });
     (Service { shared }, store)
 }

@@ -888,8 +888,8 @@ async fn a_worker_can_adopt_and_report_only_what_it_was_given() {
     assert_eq!(r.refusals[0].code, Code::FailedPrecondition as u32);
     assert!(r.refusals[0].reason.contains("never leased to worker"));
     {
-        let f = running.shared.lock();
-        let n = |k: &str| f.refusals.get(k).copied().unwrap_or(0);
+        let counted = running.shared.metrics.refusals();
+        let n = |k: &str| counted.iter().find(|(r, _)| *r == k).map_or(0, |(_, n)| *n);
         assert_eq!(
             [
                 n("not_holder"),

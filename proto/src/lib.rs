@@ -3,7 +3,8 @@
 //! The contract is `wvbi.proto` (package `wvbi.v1`, beside this crate's `Cargo.toml`): one service,
 //! `Coordinator`, with six unary methods through which stateless workers register, lease jobs, keep
 //! their leases alive, report results, fetch campaign inputs by content hash and hand back leases
-//! when they shut down. The `.proto` file documents every message and field, the lease rules and
+//! when they shut down, and a seventh, `Status`, through which `wvbi status --coordinator` reads
+//! where the campaign stands. The `.proto` file documents every message and field, the lease rules and
 //! the status codes; the generated Rust items carry the same comments.
 //!
 //! The build script compiles the contract with `protox`, a pure-Rust protobuf compiler, so neither
@@ -39,7 +40,8 @@ pub use v1::coordinator_server::{Coordinator, CoordinatorServer};
 pub use v1::{
     FetchAssetRequest, FetchAssetResponse, HeartbeatRequest, HeartbeatResponse, Job, JobFailure,
     JobResult, LeaseRequest, LeaseResponse, Maximum, RegisterRequest, RegisterResponse,
-    ReleaseRequest, ReleaseResponse, ReportRequest, ReportResponse, Scenario, WindRecordKey,
+    ReleaseRequest, ReleaseResponse, ReportRequest, ReportResponse, Scenario, StatusReply,
+    StatusRequest, WindRecordKey,
 };
 
 /// The encoded `google.protobuf.FileDescriptorSet` of `wvbi.proto` (with source info, so with its

@@ -171,6 +171,7 @@ fn serve_and_run_refuse_bad_arguments_before_creating_any_file() {
     std::fs::create_dir(dir.join("adir")).unwrap();
     let held = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let busy = held.local_addr().unwrap().to_string();
+    let metrics_busy = format!("--metrics-listen {busy}: cannot bind");
     let before = listing(dir);
     let serve = |extra: &[&str]| {
         let mut a = vec!["serve", c, "--db", "s.sqlite"];
@@ -203,6 +204,32 @@ fn serve_and_run_refuse_bad_arguments_before_creating_any_file() {
             "--listen nowhere",
         ),
         (serve(&["--listen", &busy, "--token", TOKEN]), "cannot bind"),
+        (
+            serve(&[
+                "--listen",
+                "127.0.0.1:0",
+                "--metrics-listen",
+                "localhost",
+                "--token",
+                TOKEN,
+            ]),
+            "--metrics-listen localhost: expected IP:PORT",
+        ),
+        (
+            serve(&[
+                "--listen",
+                "127.0.0.1:0",
+                "--metrics-listen",
+                &busy,
+                "--token",
+                TOKEN,
+            ]),
+            metrics_busy.as_str(),
+        ),
+        (
+            serve(&["--listen", "127.0.0.1:0", "--log-format", "xml"]),
+            "[possible values: text, json]",
+        ),
         (
             vec![
                 "serve",

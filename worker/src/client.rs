@@ -125,26 +125,39 @@ pub struct Stats {
 /// Builds the channel to the coordinator (connected lazily: the first call connects, and a dropped
 /// connection is re-established by later calls).
 pub fn channel(cfg: &Config) -> Result<Channel, Fatal> {
-    let mut ep = Endpoint::from_shared(cfg.coordinator.clone())
+    channel_to(&cfg.coordinator, cfg.ca_pem.as_deref())
+}
+
+/// [`channel`] to the coordinator at `url` (`http://` or `https://host:port`), trusting the CA
+/// certificate `ca_pem` (https only) beside the system's roots; `wvbi status --coordinator` uses it.
+pub fn channel_to(url: &str, ca_pem: Option<&[u8]>) -> Result<Channel, Fatal> {
+    let mut ep = Endpoint::from_shared(url.to_string())
         .map_err(|e| Fatal::Endpoint {
-            url: cfg.coordinator.clone(),
+            url: url.to_string(),
             message: e.to_string(),
         })?
         .connect_timeout(Duration::from_secs(5))
         .tcp_nodelay(true)
         .http2_keep_alive_interval(Duration::from_secs(30));
-    if cfg.coordinator.starts_with("https://") {
+    if url.starts_with("https://") {
         let mut tls = ClientTlsConfig::new();
-        if let Some(ca) = &cfg.ca_pem {
+        if let Some(ca) = ca_pem {
             tls = tls.ca_certificate(Certificate::from_pem(ca));
         }
         ep = ep.tls_config(tls).map_err(|e| Fatal::Tls(e.to_string()))?;
-    } else if cfg.ca_pem.is_some() {
+    } else if ca_pem.is_some() {
         return Err(Fatal::CaWithoutHttps {
-            url: cfg.coordinator.clone(),
+            url: url.to_string(),
         });
     }
     Ok(ep.connect_lazy())
+}
+
+/// The `authorization` value that presents `token` (`Bearer <token>`).
+pub fn bearer(token: &str) -> Result<MetadataValue<wvbi_proto::tonic::metadata::Ascii>, Fatal> {
+    format!("{}{}", wvbi_proto::BEARER_PREFIX, token)
+        .parse()
+        .map_err(|_| Fatal::TokenNotAscii)
 }
 
 struct Client {
@@ -504,9 +517,7 @@ pub async fn run(cfg: Config, stop: watch::Receiver<bool>) -> Result<(Exit, Stat
         rx: stop,
         deadline: None,
     };
-    let auth: MetadataValue<_> = format!("{}{}", wvbi_proto::BEARER_PREFIX, cfg.token)
-        .parse()
-        .map_err(|_| Fatal::TokenNotAscii)?;
+    let auth = bearer(&cfg.token)?;
     let client = Client {
         inner: CoordinatorClient::new(channel(&cfg)?),
         auth,

@@ -7,6 +7,7 @@ pub mod cache;
 pub mod client;
 mod error;
 pub mod exec;
+pub mod logging;
 
 pub use cache::{ByteSize, LruCache};
 pub use client::{result_message, run, Config, Exit, Fatal, Mode, Stats};

@@ -16,6 +16,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use wvbi_worker::logging::LogFormat;
 use wvbi_worker::{Config, Exit, Fatal, Mode};
 
 #[derive(Parser, Debug)]
@@ -49,28 +50,20 @@ struct Args {
     /// Exit (status 4) when the coordinator has been unreachable this long, s (default: keep trying).
     #[arg(long)]
     give_up_after: Option<f64>,
+    /// How stderr is written: `text` lines, or `json`, one JSON object per line (docs/observability.md).
+    #[arg(long, value_enum, default_value = "text")]
+    log_format: LogFormat,
 }
 
 fn main() -> ExitCode {
     // Freed wind records go back to the OS (see wvbi_malloc).
     wvbi_malloc::keep_large_blocks_mapped();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("WVBI_LOG")
-                .or_else(|_| tracing_subscriber::EnvFilter::try_from_default_env())
-                .unwrap_or_else(|_| "warn,wvbi_worker=info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(
-            std::io::IsTerminal::is_terminal(&std::io::stderr())
-                && std::env::var_os("NO_COLOR").is_none(),
-        )
-        .init();
     let a = Args::parse();
+    wvbi_worker::logging::init(a.log_format, "warn,wvbi_worker=info");
     let token = match wvbi_worker::read_token(a.token.as_deref(), a.token_file.as_deref()) {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("error: {e}");
+            wvbi_worker::error!("{e}");
             return ExitCode::from(2);
         }
     };
@@ -78,7 +71,7 @@ fn main() -> ExitCode {
         Some(p) => match std::fs::read(p) {
             Ok(b) => Some(b),
             Err(e) => {
-                eprintln!("error: --ca {}: {e}", p.display());
+                wvbi_worker::error!("--ca {}: {e}", p.display());
                 return ExitCode::from(2);
             }
         },
@@ -110,7 +103,7 @@ fn main() -> ExitCode {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("error: cannot start the runtime: {e}");
+            wvbi_worker::error!("cannot start the runtime: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -136,12 +129,12 @@ fn main() -> ExitCode {
                 _ = term.recv() => {}
                 _ = tokio::signal::ctrl_c() => {}
             }
-            eprintln!("stopped at once (second signal)");
+            wvbi_worker::note!("stopped at once (second signal)");
             std::process::exit(0);
         });
         match wvbi_worker::run(cfg, stop_rx).await {
             Ok((exit, stats)) => {
-                eprintln!(
+                wvbi_worker::note!(
                     "{}: {} results, {} failures, {} handed back, {} rejected",
                     match exit {
                         Exit::Complete => "campaign complete",
@@ -155,15 +148,15 @@ fn main() -> ExitCode {
                 ExitCode::SUCCESS
             }
             Err(e @ Fatal::Unauthenticated(_)) => {
-                eprintln!("error: {e}");
+                wvbi_worker::error!("{e}");
                 ExitCode::from(3)
             }
             Err(e @ Fatal::Unreachable(_)) => {
-                eprintln!("error: {e}");
+                wvbi_worker::error!("{e}");
                 ExitCode::from(4)
             }
             Err(e) => {
-                eprintln!("error: {e}");
+                wvbi_worker::error!("{e}");
                 ExitCode::FAILURE
             }
         }

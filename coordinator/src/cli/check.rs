@@ -33,7 +33,7 @@ pub fn load(file: &Path) -> Result<(CampaignSources, Campaign)> {
 pub fn preflight(src: &CampaignSources, c: &Campaign) -> Result<()> {
     let report = wvbi_core::check::check(src, c);
     for w in report.of(Severity::Warning) {
-        eprintln!("warning: {}", w.message);
+        wvbi_worker::warning!("{}", w.message);
     }
     if let Some(errors) = report.error_text() {
         bail!(

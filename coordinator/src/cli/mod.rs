@@ -98,7 +98,8 @@ enum Command {
     /// Run a whole campaign on this machine: the coordinator and a local worker, a progress bar with
     /// ETA. Running it again on the same database resumes; nothing finished is redone.
     Run(run::RunArgs),
-    /// Serve a campaign to workers over gRPC. The first line on stdout is the bound address.
+    /// Serve a campaign to workers over gRPC. The first line on stdout is the bound address (and with
+    /// --metrics-listen, the second the metrics address).
     Serve(serve::ServeArgs),
     /// Where a campaign stands: jobs by state, per-scenario progress, workers, rate and ETA.
     Status(status::StatusArgs),
@@ -416,18 +417,12 @@ pub fn main() {
     } else {
         "warn,sqlx::query=error"
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("WVBI_LOG")
-                .or_else(|_| tracing_subscriber::EnvFilter::try_from_default_env())
-                .unwrap_or_else(|_| default_filter.into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(
-            std::io::IsTerminal::is_terminal(&std::io::stderr())
-                && std::env::var_os("NO_COLOR").is_none(),
-        )
-        .init();
+    let log_format = match &cli.command {
+        Command::Serve(a) => a.log_format,
+        Command::Run(a) => a.log_format,
+        _ => wvbi_worker::logging::LogFormat::Text,
+    };
+    wvbi_worker::logging::init(log_format, default_filter);
     if let Err(e) = run(cli) {
         // A closed pipe (`wvbi results | head`) is not an error.
         if e.chain().any(|c| {
@@ -436,7 +431,7 @@ pub fn main() {
         }) {
             return;
         }
-        eprintln!("error: {e:#}");
+        wvbi_worker::error!("{e:#}");
         std::process::exit(1);
     }
 }

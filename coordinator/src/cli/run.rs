@@ -10,6 +10,9 @@ use wvbi_coordinator::store::{default_db, Applied, CampaignStore, SqliteStore};
 use wvbi_coordinator::token::random_token;
 use wvbi_core::CampaignSources;
 
+use wvbi_worker::logging::LogFormat;
+use wvbi_worker::note;
+
 use super::db::runtime;
 
 /// Run a whole campaign on this machine: the coordinator and a local worker, a progress bar with
@@ -42,6 +45,10 @@ pub struct RunArgs {
     /// marked with this build's; see docs/solver.md, "Solver version").
     #[arg(long)]
     pub accept_solver_change: bool,
+    /// How stderr is written: `text` lines, or `json`, one JSON object per line and progress lines
+    /// instead of a bar (docs/observability.md).
+    #[arg(long, value_enum, default_value = "text")]
+    pub log_format: LogFormat,
 }
 
 /// Reads a campaign and everything it refers to, validates it and runs the checks of `wvbi check`
@@ -57,12 +64,12 @@ pub fn load_sources(file: &Path) -> Result<(CampaignSources, wvbi_core::Campaign
 /// Says what applying the campaign did, and warns of an accepted solver change.
 pub fn describe(prepared: &Prepared, db: &Path) {
     if let Some(change) = &prepared.solver_change {
-        eprintln!("warning: {}: {change}", db.display());
+        wvbi_worker::warning!("{}: {change}", db.display());
     }
     match &prepared.applied {
-        Applied::Created => eprintln!("{}: new campaign database", db.display()),
-        Applied::Unchanged => eprintln!("{}: resuming", db.display()),
-        Applied::Extended(what) => eprintln!(
+        Applied::Created => note!("{}: new campaign database", db.display()),
+        Applied::Unchanged => note!("{}: resuming", db.display()),
+        Applied::Extended(what) => note!(
             "{}: campaign extended ({}); every result is kept",
             db.display(),
             what.join(", ")
@@ -73,7 +80,7 @@ pub fn describe(prepared: &Prepared, db: &Path) {
 /// The closing line of `run` and `serve`.
 pub async fn summary(store: &dyn CampaignStore, db: &Path) -> Result<()> {
     let d = store.decided().await?;
-    eprintln!(
+    note!(
         "V_c decided for {} of {} (scenario, record) ladders; see `wvbi results --db {} --vc`",
         d.decided,
         d.chains,
@@ -92,7 +99,7 @@ pub async fn summary(store: &dyn CampaignStore, db: &Path) -> Result<()> {
             .iter()
             .filter(|a| a.stage == "capped_at_max")
             .count();
-        eprintln!(
+        note!(
             "adaptive records: {released} of {max} released ({} held back, never run); {flagged} scenarios \
              need more than max (flagged); per scenario: `wvbi status --db {}`",
             max - released.min(max),
@@ -114,11 +121,14 @@ pub enum Progress {
 }
 
 impl Progress {
-    /// The bar when stderr is a terminal, log lines every `every_s` seconds otherwise.
+    /// The bar when stderr is a terminal (and the log is not JSON), log lines every `every_s` seconds
+    /// otherwise.
     pub fn of(quiet: bool, every_s: u64) -> Progress {
         if quiet {
             Progress::Quiet
-        } else if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        } else if std::io::IsTerminal::is_terminal(&std::io::stderr())
+            && !wvbi_worker::logging::json()
+        {
             Progress::Bar
         } else {
             Progress::Lines { every_s }
@@ -199,9 +209,10 @@ pub fn run_sources(
         let c0 = running.shared.counts();
         if c0.open() == 0 {
             running.stop().await?;
-            eprintln!(
+            note!(
                 "nothing left to run: {} results, {} failed",
-                c0.done, c0.failed
+                c0.done,
+                c0.failed
             );
             summary(&*store, &db).await?;
             store.close().await;
@@ -211,7 +222,7 @@ pub fn run_sources(
         running.stop().await?;
         let (interrupted, elapsed) = outcome?;
         let c = store.state_counts().await?;
-        eprintln!(
+        note!(
             "{} in {:.1} s: {} results, {} failed",
             if interrupted {
                 "interrupted (run again to resume)"
@@ -304,7 +315,7 @@ async fn drive(
             let r = rate.update(now, c.finished());
             if now.duration_since(last_line).as_secs() >= every_s {
                 last_line = now;
-                eprintln!(
+                note!(
                     "{}",
                     super::progress::log_line(c.finished() as u64, total as u64, r, c.failed)
                 );
@@ -318,7 +329,7 @@ async fn drive(
         let c = running.shared.counts();
         let ran = c.finished() - done0;
         let s = t0.elapsed().as_secs_f64();
-        eprintln!(
+        note!(
             "progress: {} {}/{} jobs in {s:.1} s ({:.2} jobs/s)",
             if interrupted { "stopped at" } else { "done" },
             c.finished(),
@@ -340,7 +351,7 @@ async fn drive(
         Ok(Ok(Ok(_))) => {}
         Ok(Ok(Err(e))) => bail!("the local worker stopped: {e}"),
         Ok(Err(e)) => bail!("the local worker panicked: {e}"),
-        Err(_) => eprintln!("the local worker did not stop within 120 s"),
+        Err(_) => note!("the local worker did not stop within 120 s"),
     }
     Ok((interrupted, t0.elapsed().as_secs_f64()))
 }

@@ -11,10 +11,14 @@ use wvbi_coordinator::service::{self, CoordinatorBuilder, Tls};
 use wvbi_coordinator::store::{default_db, CampaignStore, SqliteStore};
 use wvbi_coordinator::token::{serve_token, token_path};
 
+use wvbi_worker::logging::LogFormat;
+use wvbi_worker::note;
+
 use super::db::runtime;
 use super::run::{describe, load_sources};
 
-/// Serve a campaign to workers over gRPC. The first line on stdout is the bound address.
+/// Serve a campaign to workers over gRPC. The first line on stdout is the bound address (and with
+/// `--metrics-listen`, the second the metrics address).
 #[derive(clap::Args)]
 pub struct ServeArgs {
     /// The campaign file (TOML).
@@ -22,6 +26,11 @@ pub struct ServeArgs {
     /// IP:PORT to listen on (port 0: any free port).
     #[arg(long)]
     pub listen: String,
+    /// IP:PORT to serve Prometheus metrics on, plain HTTP `GET /metrics` (port 0: any free port; the
+    /// bound address is the second line on stdout). Metrics carry no token or result, so any address
+    /// is allowed (docs/observability.md).
+    #[arg(long, value_name = "ADDR")]
+    pub metrics_listen: Option<String>,
     /// The campaign database (default: <campaign name>.wvbi.sqlite in the current directory).
     #[arg(long)]
     pub db: Option<PathBuf>,
@@ -54,6 +63,9 @@ pub struct ServeArgs {
     /// marked with this build's; see docs/solver.md, "Solver version").
     #[arg(long)]
     pub accept_solver_change: bool,
+    /// How stderr is written: `text` lines, or `json`, one JSON object per line (docs/observability.md).
+    #[arg(long, value_enum, default_value = "text")]
+    pub log_format: LogFormat,
 }
 
 fn read_file(p: &Path, what: &str) -> Result<Vec<u8>> {
@@ -97,19 +109,19 @@ fn given_token(a: &ServeArgs, db: &Path) -> Result<Option<String>> {
 /// reads keeps the credentials in force (and says so).
 fn reread_credentials(file: Option<&Path>, auth: &service::Auth) {
     let Some(f) = file else {
-        eprintln!("SIGHUP: no --tokens-file to re-read");
+        note!("SIGHUP: no --tokens-file to re-read");
         return;
     };
     match Credentials::read(f) {
         Ok(c) => {
             auth.replace_named(&c);
-            eprintln!(
+            note!(
                 "SIGHUP: re-read {}; credentials in force: {}",
                 f.display(),
                 auth.names().join(", ")
             );
         }
-        Err(e) => eprintln!(
+        Err(e) => note!(
             "SIGHUP: {e}; the credentials in force stay: {}",
             auth.names().join(", ")
         ),
@@ -124,6 +136,12 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             a.listen
         )
     })?;
+    let metrics_addr: Option<SocketAddr> = match &a.metrics_listen {
+        Some(m) => Some(m.parse().with_context(|| {
+            format!("--metrics-listen {m}: expected IP:PORT (e.g. 127.0.0.1:9464 or 0.0.0.0:9464)")
+        })?),
+        None => None,
+    };
     let tls = match (&a.tls_cert, &a.tls_key) {
         (Some(c), Some(k)) => Some(Tls {
             cert_pem: read_file(c, "--tls-cert")?,
@@ -154,6 +172,14 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let listener = tokio::net::TcpListener::bind(addr)
             .await
             .with_context(|| format!("--listen {addr}: cannot bind"))?;
+        let metrics_listener = match metrics_addr {
+            Some(m) => Some(
+                tokio::net::TcpListener::bind(m)
+                    .await
+                    .with_context(|| format!("--metrics-listen {m}: cannot bind"))?,
+            ),
+            None => None,
+        };
         let store = Arc::new(SqliteStore::open_coordinator(&db).await?);
         let prepared = service::prepare(&*store, &src, &campaign, a.accept_solver_change).await?;
         describe(&prepared, &db);
@@ -163,7 +189,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             None => {
                 let (token, generated) = serve_token(None, None, &db)?;
                 if let Some(p) = generated {
-                    eprintln!(
+                    note!(
                         "generated a token in {} (give it to workers with --token-file)",
                         p.display()
                     );
@@ -175,6 +201,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             .token(token)
             .credentials(named)
             .tls(tls)
+            .metrics(metrics_listener)
             .start(listener)
             .await?;
         {
@@ -182,9 +209,15 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             use std::io::Write;
             let mut out = std::io::stdout().lock();
             writeln!(out, "{}", running.addr)?;
+            if let Some(m) = running.metrics_addr {
+                writeln!(out, "{m}")?;
+            }
             out.flush()?;
         }
-        eprintln!("serving {} on {}", campaign.spec.name, running.addr);
+        note!("serving {} on {}", campaign.spec.name, running.addr);
+        if let Some(m) = running.metrics_addr {
+            note!("metrics on http://{m}/metrics");
+        }
         let mut finished = running.shared.finished.subscribe();
         let mut broken = running.shared.broken.subscribe();
         use tokio::signal::unix::{signal, SignalKind};
@@ -210,7 +243,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let broken_msg = running.shared.broken.borrow().clone();
         running.stop().await?;
         let c = store.state_counts().await?;
-        eprintln!("{reason}: {} results, {} failed", c.done, c.failed);
+        note!("{reason}: {} results, {} failed", c.done, c.failed);
         store.close().await;
         if let Some(e) = broken_msg {
             bail!("the store failed: {e}; run again to resume from what was committed");

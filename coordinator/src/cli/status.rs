@@ -1,9 +1,10 @@
 //! `wvbi status`: where a campaign stands.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Result;
+use anyhow::{bail, Context, Result};
+use wvbi_coordinator::service::STATUS_FORMAT;
 use wvbi_coordinator::store::{now_ms, AdaptiveRow, CampaignStore, Status};
 
 use super::db::{find_db, open, runtime};
@@ -11,10 +12,26 @@ use super::output::bytes;
 
 /// Where a campaign stands: jobs by state, per-scenario progress, workers, rate and ETA.
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("source").args(["db", "coordinator"])))]
 pub struct StatusArgs {
-    /// The campaign database (default: the only *.wvbi.sqlite in the current directory).
+    /// The campaign database (default: the only *.wvbi.sqlite in the current directory). Not with
+    /// --coordinator.
     #[arg(long)]
     pub db: Option<PathBuf>,
+    /// Ask the running coordinator at this URL (`http://host:port` or `https://host:port`, as
+    /// workers are given it) instead of reading the database; needs the campaign's token. Not with
+    /// --db.
+    #[arg(long, value_name = "URL")]
+    pub coordinator: Option<String>,
+    /// The campaign's token (with --coordinator).
+    #[arg(long, requires = "coordinator", conflicts_with = "token_file")]
+    pub token: Option<String>,
+    /// A file whose first line is the campaign's token (with --coordinator).
+    #[arg(long, requires = "coordinator")]
+    pub token_file: Option<PathBuf>,
+    /// PEM file of the CA that signed the coordinator's certificate (with an https:// --coordinator).
+    #[arg(long, requires = "coordinator")]
+    pub ca: Option<PathBuf>,
     /// Print again every 2 s until the campaign is complete.
     #[arg(long)]
     pub watch: bool,
@@ -23,17 +40,113 @@ pub struct StatusArgs {
     pub json: bool,
 }
 
+/// Where `status` reads the campaign from.
+enum Source {
+    Db(PathBuf),
+    Coordinator(Box<Remote>),
+}
+
+/// A running coordinator and how to ask it (`--coordinator`).
+struct Remote {
+    url: String,
+    client: wvbi_proto::CoordinatorClient<wvbi_proto::tonic::transport::Channel>,
+    auth: wvbi_proto::tonic::metadata::MetadataValue<wvbi_proto::tonic::metadata::Ascii>,
+}
+
+impl Source {
+    /// The source the arguments name; the token and CA file are read here.
+    fn of(a: &StatusArgs) -> Result<Source> {
+        let Some(url) = &a.coordinator else {
+            return Ok(Source::Db(find_db(a.db.clone())?));
+        };
+        if a.token.is_none() && a.token_file.is_none() {
+            bail!("--coordinator {url}: give the campaign's token with --token or --token-file");
+        }
+        let token = wvbi_worker::read_token(a.token.as_deref(), a.token_file.as_deref())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let ca = match &a.ca {
+            Some(p) => Some(
+                std::fs::read(p).with_context(|| format!("--ca {}: cannot read", p.display()))?,
+            ),
+            None => None,
+        };
+        let channel = wvbi_worker::client::channel_to(url, ca.as_deref())?;
+        Ok(Source::Coordinator(Box::new(Remote {
+            url: url.clone(),
+            client: wvbi_proto::CoordinatorClient::new(channel),
+            auth: wvbi_worker::client::bearer(&token)?,
+        })))
+    }
+
+    /// The status now, with the database it is of (as the coordinator was given it, when asked).
+    async fn read(&mut self) -> Result<(String, Status)> {
+        match self {
+            Source::Db(db) => {
+                // Opened for each report: a reader keeps no file open between them (a coordinator
+                // starting meanwhile may change the database's journal mode).
+                let store = open(db).await?;
+                let s = store.status(now_ms()).await;
+                store.close().await;
+                Ok((db.display().to_string(), s?))
+            }
+            Source::Coordinator(r) => r.status().await,
+        }
+    }
+}
+
+impl Remote {
+    /// Asks the coordinator (`Status` call, docs/observability.md).
+    async fn status(&mut self) -> Result<(String, Status)> {
+        use wvbi_proto::tonic::Code;
+        let mut req = wvbi_proto::tonic::Request::new(wvbi_proto::StatusRequest {});
+        req.metadata_mut()
+            .insert(wvbi_proto::AUTHORIZATION_METADATA_KEY, self.auth.clone());
+        req.set_timeout(Duration::from_secs(30));
+        let url = &self.url;
+        let reply = match self.client.status(req).await {
+            Ok(r) => r.into_inner(),
+            Err(e) if e.code() == Code::Unauthenticated => bail!(
+                "--coordinator {url}: the coordinator refused the token ({}); give the campaign's \
+                 token with --token or --token-file",
+                e.message()
+            ),
+            Err(e) if e.code() == Code::Unimplemented => bail!(
+                "--coordinator {url}: this coordinator does not answer status requests (a wvbi \
+                 older than this one); read its database with --db"
+            ),
+            Err(e) if e.code() == Code::Unavailable => {
+                bail!(
+                    "--coordinator {url}: cannot reach the coordinator: {}",
+                    e.message()
+                )
+            }
+            Err(e) => bail!("--coordinator {url}: {}: {}", e.code(), e.message()),
+        };
+        if reply.format != STATUS_FORMAT {
+            bail!(
+                "--coordinator {url}: the coordinator sends status layout {}, this wvbi reads layout \
+                 {STATUS_FORMAT}; use the coordinator's version of wvbi",
+                reply.format
+            );
+        }
+        let s: Status = serde_json::from_str(&reply.status_json).with_context(|| {
+            format!("--coordinator {url}: the coordinator's status is not the JSON of layout {STATUS_FORMAT}")
+        })?;
+        let db = if reply.database.is_empty() {
+            url.clone()
+        } else {
+            reply.database
+        };
+        Ok((db, s))
+    }
+}
+
 /// `wvbi status`.
 pub fn status(a: StatusArgs) -> Result<()> {
-    let db = find_db(a.db)?;
     runtime()?.block_on(async move {
+        let mut source = Source::of(&a)?;
         loop {
-            // Opened for each report: a reader keeps no file open between them (a coordinator starting
-            // meanwhile may change the database's journal mode).
-            let store = open(&db).await?;
-            let s = store.status(now_ms()).await;
-            store.close().await;
-            let s = s?;
+            let (db, s) = source.read().await?;
             if a.json {
                 outln!("{}", serde_json::to_string(&s)?);
             } else {
@@ -95,8 +208,8 @@ fn saving_line(s: &Status) -> String {
     )
 }
 
-/// The status as people read it.
-fn text(db: &Path, s: &Status) -> String {
+/// The status as people read it (`db`: the database it is of).
+fn text(db: &str, s: &Status) -> String {
     let mut o = String::new();
     macro_rules! p {
         ($($t:tt)*) => {{
@@ -105,7 +218,7 @@ fn text(db: &Path, s: &Status) -> String {
         }};
     }
     let j = &s.jobs;
-    p!("{} ({})", s.campaign, db.display());
+    p!("{} ({db})", s.campaign);
     let held = if s.jobs_held > 0 {
         format!(
             " ({} of them held back by the adaptive design)",

@@ -160,6 +160,7 @@ impl Scheduler {
                     self.lease_ended(job, worker);
                     self.requeue(job, attempt, "lease expired".into());
                     n += 1;
+                    self.expired += 1;
                 }
             }
         }
@@ -323,6 +324,8 @@ mod tests {
             s.state(next),
             Some(JobState::Failed { attempts: 3, .. })
         ));
+        // Every expiry is counted, also those a lease found (at 4000 and 6000).
+        assert_eq!(s.leases_expired(), 4);
         assert!(s.lease(9, 10_000, 1, &none()).is_empty());
         assert_eq!(s.retry_failed(), 1);
         assert_eq!(s.lease(9, 10_000, 1, &none())[0].attempt, 1);

@@ -66,6 +66,8 @@ pub struct Scheduler {
     ended: HashMap<JobKey, EndedLeases>,
     /// The adaptive records design, if the campaign has one (`adaptive.rs`).
     adaptive: Option<adaptive::Adaptive>,
+    /// Leases that expired since this scheduler was built ([`Scheduler::leases_expired`]).
+    expired: u64,
 }
 
 /// Who held a job's ended leases: what decides whether a worker may re-adopt the job (a heartbeat) or
@@ -129,6 +131,7 @@ impl Scheduler {
             restored_attempts: HashMap::new(),
             ended: HashMap::new(),
             adaptive: plan.map(|p| adaptive::Adaptive::new(p, quota.len())),
+            expired: 0,
         };
         for (sc, q) in quota.into_iter().enumerate() {
             s.grow_quota(sc as u32, q);
@@ -231,6 +234,11 @@ impl Scheduler {
     /// Jobs by state.
     pub fn counts(&self) -> StateCounts {
         self.counts
+    }
+
+    /// Leases that expired since this scheduler was built (not those a restore voided).
+    pub fn leases_expired(&self) -> u64 {
+        self.expired
     }
 
     /// Whether nothing is left that can run: no job is ready or leased. The jobs still waiting are

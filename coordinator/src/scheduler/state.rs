@@ -2,7 +2,7 @@
 //! between [`JobState`] and the names `'waiting'`, `'ready'`, … in the database), the counts of jobs by
 //! state, a chain's critical speed, the settings, and what a lease or a report returns.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use wvbi_core::config::matrix::LeaseOrder;
 
@@ -136,7 +136,7 @@ impl TryFrom<&str> for StateKind {
 }
 
 /// Jobs by state.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StateCounts {
     pub waiting: usize,
     pub ready: usize,

@@ -1,7 +1,7 @@
 //! The campaign state behind the service's lock: the scheduler, the loaded store rows it indexes, and
 //! the workers seen in this run; [`Farm::drain`] turns the scheduler's changes into store writes.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::Arc;
 
@@ -13,6 +13,9 @@ use crate::scheduler::{AdaptivePlan, CriticalSpeed, JobKey, JobState, Millis, Po
 use crate::store::{
     AdaptiveRow, CriticalRow, CriticalValue, Governing, JobUpdate, Loaded, StateKind, WriteSet,
 };
+
+/// `Farm::ready_since` of a job that is not ready.
+const NOT_READY: Millis = Millis::MIN;
 
 /// What the coordinator knows about a worker in this run.
 #[derive(Debug, Clone)]
@@ -53,8 +56,10 @@ pub struct Farm {
     pub instances: HashMap<String, (u64, String)>,
     /// The rules every reported result must pass (`None` only in tests of the scheduler's shell).
     pub rules: Option<wvbi_core::result_rules::ResultRules>,
-    /// Refused results and failures in this run, by reason.
-    pub refusals: std::collections::BTreeMap<&'static str, u64>,
+    /// Since when each ready job is ready, by the job's index (`chain * speeds + rung`; `NOT_READY`
+    /// for the others), and the jobs in the order they became ready: [`Farm::oldest_ready`].
+    ready_since: Vec<Millis>,
+    ready_order: VecDeque<(Millis, u32)>,
     /// The time the service's calls see: the system clock, unless a simulation set its own
     /// ([`Farm::simulate_clock`]).
     clock: Option<Arc<AtomicI64>>,
@@ -175,10 +180,12 @@ impl Farm {
             accepted: 0,
             instances,
             rules: None,
-            refusals: Default::default(),
+            ready_since: Vec::new(),
+            ready_order: VecDeque::new(),
             clock: None,
         };
         farm.journal_only_differences();
+        farm.ready_since_start();
         farm
     }
 
@@ -322,7 +329,14 @@ impl Farm {
         jobs.sort_unstable();
         jobs.dedup();
         w.jobs.reserve(jobs.len());
+        let now = self.now();
         for k in jobs {
+            let ready = matches!(self.sched.state(k), Some(JobState::Ready { .. }));
+            self.track_ready(
+                k.chain as usize * self.speeds() + k.speed as usize,
+                ready,
+                now,
+            );
             let st = self.sched.state(k);
             let (attempts, owner, deadline_ms, error) = match st {
                 // The owner of a ready job is the holder that may take it back after a restart.
@@ -416,9 +430,54 @@ impl Farm {
         (lane, self.loaded.speeds[k.speed as usize].1.m_s)
     }
 
-    /// Counts a refusal of `reason`.
-    pub fn refused(&mut self, reason: &'static str) {
-        *self.refusals.entry(reason).or_default() += 1;
+    /// Every job the restored scheduler holds ready is ready since now (the coordinator's start).
+    fn ready_since_start(&mut self) {
+        let now = self.now();
+        let speeds = self.speeds();
+        self.ready_since = vec![NOT_READY; self.job_ids.len()];
+        for i in 0..self.job_ids.len() {
+            let k = JobKey {
+                chain: (i / speeds.max(1)) as u32,
+                speed: (i % speeds.max(1)) as u16,
+            };
+            if matches!(self.sched.state(k), Some(JobState::Ready { .. })) {
+                self.ready_since[i] = now;
+                self.ready_order.push_back((now, i as u32));
+            }
+        }
+    }
+
+    /// Notes whether the job of index `i` is ready after a change (from [`Farm::drain`]).
+    fn track_ready(&mut self, i: usize, ready: bool, now: Millis) {
+        let Some(since) = self.ready_since.get_mut(i) else {
+            return;
+        };
+        match (ready, *since == NOT_READY) {
+            (true, true) => {
+                *since = now;
+                self.ready_order.push_back((now, i as u32));
+            }
+            (false, false) => *since = NOT_READY,
+            _ => {}
+        }
+        // Entries of jobs that left the ready state stay in the queue until they reach its front;
+        // keep them from piling up behind a job that stays ready for long.
+        if self.ready_order.len() > 2 * self.ready_since.len() + 64 {
+            let since = &self.ready_since;
+            self.ready_order
+                .retain(|&(t, j)| since.get(j as usize) == Some(&t));
+        }
+    }
+
+    /// Since when the job that has been ready longest is ready (`None`: no job is ready).
+    pub fn oldest_ready(&mut self) -> Option<Millis> {
+        while let Some(&(t, j)) = self.ready_order.front() {
+            if self.ready_since.get(j as usize) == Some(&t) {
+                return Some(t);
+            }
+            self.ready_order.pop_front();
+        }
+        None
     }
 
     /// Whether every worker seen within `recent_ms` has been told that the campaign is complete.
@@ -516,6 +575,33 @@ mod tests {
             .await
             .unwrap()
             .is_empty());
+    }
+
+    #[tokio::test]
+    async fn the_oldest_ready_job_is_ready_since_its_last_change() {
+        let store = MemoryStore::new();
+        let before = crate::store::now_ms();
+        let mut farm = start(&store, 20, 3).await;
+        // The first rung is ready since the start.
+        let t0 = farm.oldest_ready().unwrap();
+        assert!((before..=crate::store::now_ms()).contains(&t0), "{t0}");
+        let clock = Arc::new(AtomicI64::new(t0 + 5_000));
+        farm.simulate_clock(clock.clone());
+        let l = farm.sched.lease(1, t0 + 5_000, 1, &HashSet::new());
+        farm.drain(&mut WriteSet::default());
+        assert_eq!(farm.oldest_ready(), None, "leased: nothing is ready");
+        // The lease (1 s) expires: ready again from then.
+        clock.store(t0 + 7_000, Ordering::Relaxed);
+        assert_eq!(farm.sched.expire(t0 + 7_000), 1);
+        farm.drain(&mut WriteSet::default());
+        assert_eq!(farm.oldest_ready(), Some(t0 + 7_000));
+        // A safe result releases the next rung, ready since the result.
+        let l2 = farm.sched.lease(2, t0 + 8_000, 1, &HashSet::new());
+        assert_eq!(l2[0].job, l[0].job);
+        clock.store(t0 + 9_000, Ordering::Relaxed);
+        farm.sched.complete(l2[0].job, 0.5);
+        farm.drain(&mut WriteSet::default());
+        assert_eq!(farm.oldest_ready(), Some(t0 + 9_000));
     }
 
     #[tokio::test]

@@ -11,6 +11,7 @@ use wvbi_proto::tonic::{self, Code, Request, Response, Status};
 use wvbi_proto::v1 as pb;
 
 use super::farm::WorkerInfo;
+use super::metrics::{reason, Metrics};
 use super::version::{check_result, check_worker};
 use super::{ServiceError, Shared};
 use crate::scheduler::{JobKey, JobState, ReportOutcome};
@@ -238,9 +239,12 @@ impl wvbi_proto::Coordinator for Service {
         let s = &self.shared;
         if let Err(e) = check_worker(&r.solver_version, &s.solver_version) {
             tracing::warn!(worker = %r.worker_name, host = %r.hostname, "worker refused: {e}");
+            s.metrics.refused(reason::WORKER_SOLVER_VERSION);
             return Err(ServiceError::from(e).into());
         }
-        let instance = instance_id(&r.instance_id)?;
+        let instance = instance_id(&r.instance_id).inspect_err(|_| {
+            s.metrics.refused(reason::INSTANCE_ID);
+        })?;
         let (id, lease_s, fut) = {
             let mut f = s.lock();
             let now = f.now();
@@ -248,11 +252,12 @@ impl wvbi_proto::Coordinator for Service {
             let id = match known {
                 Some((id, c)) if c == cred => id,
                 Some((_, c)) => {
+                    s.metrics.refused(reason::CREDENTIAL);
                     return Err(ServiceError::PermissionDenied(format!(
                         "instance_id `{}` registered with credential `{c}`, not `{cred}`",
                         r.instance_id
                     ))
-                    .into())
+                    .into());
                 }
                 None => {
                     let id = f.next_worker;
@@ -318,7 +323,7 @@ impl wvbi_proto::Coordinator for Service {
         let (resp, fut) = {
             let mut f = s.lock();
             let now = f.now();
-            Shared::known_worker(&mut f, r.worker_id, &cred)?;
+            s.known_worker(&mut f, r.worker_id, &cred)?;
             let held: HashSet<(u32, u64)> = r
                 .held_wind_records
                 .iter()
@@ -367,7 +372,7 @@ impl wvbi_proto::Coordinator for Service {
         let (resp, fut) = {
             let mut f = s.lock();
             let now = f.now();
-            Shared::known_worker(&mut f, r.worker_id, &cred)?;
+            s.known_worker(&mut f, r.worker_id, &cred)?;
             let mut keys = Vec::with_capacity(r.job_ids.len());
             let mut cancelled = Vec::new();
             for id in &r.job_ids {
@@ -404,11 +409,11 @@ impl wvbi_proto::Coordinator for Service {
         let cred = credential(&req);
         let r = req.into_inner();
         let s = &self.shared;
-        let (resp, fut) = {
+        let (resp, stored, failures, fut) = {
             let mut f = s.lock();
-            Shared::known_worker(&mut f, r.worker_id, &cred)?;
+            s.known_worker(&mut f, r.worker_id, &cred)?;
             let mut w = WriteSet::default();
-            let (mut accepted, mut duplicates) = (0u32, 0u32);
+            let (mut accepted, mut duplicates, mut failures) = (0u32, 0u32, 0u64);
             let mut refused: Vec<(u64, Refused)> = Vec::new();
             for x in &r.results {
                 match Service::report_one(&mut f, r.worker_id, x, &mut w) {
@@ -423,6 +428,7 @@ impl wvbi_proto::Coordinator for Service {
                         f.sched
                             .fail(k, r.worker_id, x.attempt, x.error.clone(), x.retryable);
                         accepted += 1;
+                        failures += 1;
                     }
                     Some(_) => refused.push((
                         x.job_id,
@@ -444,7 +450,7 @@ impl wvbi_proto::Coordinator for Service {
                 }
             }
             for (_, e) in &refused {
-                f.refused(e.reason);
+                s.metrics.refused(e.reason);
                 tracing::warn!(
                     worker = r.worker_id,
                     reason = e.reason,
@@ -467,15 +473,19 @@ impl wvbi_proto::Coordinator for Service {
                 at_ms: f.now(),
                 results: w.results.len() as u64,
             });
+            let stored = w.results.len() as u64;
             let resp = pb::ReportResponse {
                 accepted,
                 duplicates,
                 rejected_job_ids: rejected,
                 refusals,
             };
-            (resp, s.queue(&mut f, w))
+            (resp, stored, failures, s.queue(&mut f, w))
         };
         s.committed(fut).await?;
+        s.metrics.stored(stored);
+        s.metrics.duplicates(resp.duplicates as u64);
+        s.metrics.failures(failures);
         Ok(Response::new(resp))
     }
 
@@ -491,6 +501,7 @@ impl wvbi_proto::Coordinator for Service {
                 .all(|b| b.is_ascii_hexdigit() && !b.is_ascii_uppercase())
         {
             // Shown cut, like an instance id: the status message travels in a header.
+            self.shared.metrics.refused(reason::CONTENT_HASH);
             return Err(ServiceError::InvalidArgument(format!(
                 "content_hash `{}`: expected 64 lowercase hex digits",
                 h.chars().take(80).collect::<String>()
@@ -499,6 +510,7 @@ impl wvbi_proto::Coordinator for Service {
         }
         let s = &self.shared;
         if h != s.hash {
+            s.metrics.refused(reason::NO_SUCH_ASSET);
             return Err(ServiceError::NoSuchAsset(h).into());
         }
         Ok(Response::new(pb::FetchAssetResponse {
@@ -519,7 +531,7 @@ impl wvbi_proto::Coordinator for Service {
         let s = &self.shared;
         let (n, fut) = {
             let mut f = s.lock();
-            Shared::known_worker(&mut f, r.worker_id, &cred)?;
+            s.known_worker(&mut f, r.worker_id, &cred)?;
             let keys: Vec<JobKey> = r.job_ids.iter().filter_map(|id| f.key(*id)).collect();
             let n = f.sched.release(r.worker_id, &keys);
             (n, s.queue(&mut f, WriteSet::default()))
@@ -527,7 +539,32 @@ impl wvbi_proto::Coordinator for Service {
         s.committed(fut).await?;
         Ok(Response::new(pb::ReleaseResponse { released: n as u32 }))
     }
+
+    #[tracing::instrument(skip_all)]
+    async fn status(
+        &self,
+        _req: Request<pb::StatusRequest>,
+    ) -> Result<Response<pb::StatusReply>, Status> {
+        let s = &self.shared;
+        let now = s.lock().now();
+        let st = s.store.status(now).await.map_err(ServiceError::Store)?;
+        let status_json = serde_json::to_string(&st)
+            .map_err(|e| ServiceError::Server(format!("the status does not serialise: {e}")))?;
+        Ok(Response::new(pb::StatusReply {
+            format: STATUS_FORMAT,
+            status_json,
+            database: s
+                .store
+                .database_path()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+        }))
+    }
 }
+
+/// The layout of [`pb::StatusReply::status_json`]: the JSON of [`crate::store::Status`] as `wvbi
+/// status --json` prints it. Raise it when a field changes meaning or goes away (added fields keep it).
+pub const STATUS_FORMAT: u32 = 1;
 
 /// The name of the credential a call was authenticated with, put in the request's extensions by
 /// [`Auth`].
@@ -569,6 +606,8 @@ fn instance_id(s: &str) -> Result<Option<String>, ServiceError> {
 #[derive(Clone)]
 pub struct Auth {
     expected: Arc<std::sync::RwLock<Vec<Expected>>>,
+    /// Where a refused token is counted ([`Auth::counting`]).
+    metrics: Option<Arc<Metrics>>,
 }
 
 /// A credential's name and the `authorization` value that presents it.
@@ -588,6 +627,7 @@ impl Auth {
     pub fn with_named(token: &str, named: &crate::credentials::Credentials) -> Self {
         let auth = Auth {
             expected: Default::default(),
+            metrics: None,
         };
         let mut v = Vec::new();
         if !token.is_empty() {
@@ -596,6 +636,12 @@ impl Auth {
         *auth.expected.write().unwrap_or_else(|e| e.into_inner()) = v;
         auth.replace_named(named);
         auth
+    }
+
+    /// Counts every refused token in `metrics` (reason `token`).
+    pub fn counting(mut self, metrics: Arc<Metrics>) -> Self {
+        self.metrics = Some(metrics);
+        self
     }
 
     /// Replaces the named credentials (the shared token stays): a removed name is refused from the
@@ -637,6 +683,9 @@ impl tonic::service::Interceptor for Auth {
             req.extensions_mut().insert(Credential(name));
             Ok(req)
         } else {
+            if let Some(m) = &self.metrics {
+                m.refused(reason::TOKEN);
+            }
             Err(Status::unauthenticated("missing or wrong bearer token"))
         }
     }

@@ -12,13 +12,16 @@
 //! - `grpc.rs`: the protocol handlers and the token check;
 //! - `error.rs`: the service's errors and their mapping to gRPC status codes;
 //! - `version.rs`: the solver-version rule (which databases, workers and results a coordinator takes);
-//! - `statistics.rs`: keeps the stored bootstrap curves of the scenarios' V_c current.
+//! - `statistics.rs`: keeps the stored bootstrap curves of the scenarios' V_c current;
+//! - `metrics.rs`: the counters the requests bump and the Prometheus endpoint
+//!   (`--metrics-listen`).
 //!
 //! [`Scheduler`]: crate::scheduler::Scheduler
 
 mod error;
 mod farm;
 mod grpc;
+pub mod metrics;
 pub mod statistics;
 pub mod version;
 
@@ -32,7 +35,7 @@ use wvbi_proto::tonic::{self, Status};
 
 pub use error::ServiceError;
 pub use farm::{Farm, WorkerInfo};
-pub use grpc::{Auth, Service};
+pub use grpc::{Auth, Service, STATUS_FORMAT};
 pub use version::{SolverChange, SolverVersionError};
 
 use crate::scheduler::{Millis, Policy};
@@ -51,6 +54,8 @@ pub struct Shared {
     pub finished: watch::Sender<bool>,
     /// Turns to the error when the store failed: the coordinator must stop.
     pub broken: watch::Sender<Option<String>>,
+    /// The counters of this run (`wvbi_*_total` metrics).
+    pub metrics: Arc<metrics::Metrics>,
 }
 
 impl Shared {
@@ -86,6 +91,7 @@ impl Shared {
             solver_version,
             finished: watch::channel(finished).0,
             broken: watch::channel(None).0,
+            metrics: Default::default(),
         }))
     }
 
@@ -170,20 +176,27 @@ impl Shared {
         self.committed(fut).await
     }
 
-    /// The worker a call names must be registered, under the call's credential.
-    fn known_worker(f: &mut Farm, id: u64, credential: &str) -> Result<(), Status> {
+    /// The worker a call names must be registered, under the call's credential (a refusal is
+    /// counted).
+    fn known_worker(&self, f: &mut Farm, id: u64, credential: &str) -> Result<(), Status> {
         let now = f.now();
         match f.workers.get_mut(&id) {
             Some(w) if w.credential == credential => {
                 w.last_seen = now;
                 Ok(())
             }
-            Some(w) => Err(ServiceError::PermissionDenied(format!(
-                "worker {id} registered with credential `{}`, not `{credential}`",
-                w.credential
-            ))
-            .into()),
-            None => Err(ServiceError::UnknownWorker(id).into()),
+            Some(w) => {
+                self.metrics.refused(metrics::reason::CREDENTIAL);
+                Err(ServiceError::PermissionDenied(format!(
+                    "worker {id} registered with credential `{}`, not `{credential}`",
+                    w.credential
+                ))
+                .into())
+            }
+            None => {
+                self.metrics.refused(metrics::reason::UNKNOWN_WORKER);
+                Err(ServiceError::UnknownWorker(id).into())
+            }
         }
     }
 
@@ -218,6 +231,10 @@ pub struct Running {
     server: tokio::task::JoinHandle<Result<(), ServiceError>>,
     ticks: tokio::task::JoinHandle<()>,
     statistics: tokio::task::JoinHandle<statistics::StatisticsKeeper>,
+    /// The Prometheus endpoint, when one was asked for.
+    metrics: Option<tokio::task::JoinHandle<()>>,
+    /// Where the Prometheus endpoint listens (`GET /metrics`), when one was asked for.
+    pub metrics_addr: Option<SocketAddr>,
     shutdown: watch::Sender<bool>,
     /// The credentials the server accepts (replace the named ones on SIGHUP).
     pub auth: Auth,
@@ -234,6 +251,9 @@ impl Running {
             .await
             .map_err(|e| ServiceError::Server(e.to_string()))?;
         let _ = self.ticks.await;
+        if let Some(m) = self.metrics {
+            let _ = m.await;
+        }
         statistics::last_pass(self.statistics).await;
         self.shared.store.sync().await?;
         r
@@ -342,6 +362,7 @@ pub struct CoordinatorBuilder {
     named: crate::credentials::Credentials,
     tls: Option<Tls>,
     solver_version: String,
+    metrics: Option<tokio::net::TcpListener>,
 }
 
 impl CoordinatorBuilder {
@@ -355,6 +376,7 @@ impl CoordinatorBuilder {
             named: Default::default(),
             tls: None,
             solver_version: wvbi_core::SOLVER_VERSION.to_string(),
+            metrics: None,
         }
     }
 
@@ -383,6 +405,12 @@ impl CoordinatorBuilder {
         self
     }
 
+    /// Serve the Prometheus metrics (`GET /metrics`, plain HTTP) on this listener.
+    pub fn metrics(mut self, listener: Option<tokio::net::TcpListener>) -> Self {
+        self.metrics = listener;
+        self
+    }
+
     /// Restores the scheduler, persists what the restore changed, and serves on `listener`.
     pub async fn start(self, listener: tokio::net::TcpListener) -> Result<Running, ServiceError> {
         let CoordinatorBuilder {
@@ -393,6 +421,7 @@ impl CoordinatorBuilder {
             named,
             tls,
             solver_version,
+            metrics: metrics_listener,
         } = self;
         let campaign = loaded
             .sources
@@ -413,7 +442,7 @@ impl CoordinatorBuilder {
             .local_addr()
             .map_err(|e| transport("listener address", e))?;
         let (shutdown_tx, shutdown_rx) = watch::channel(false);
-        let auth = Auth::with_named(&token, &named);
+        let auth = Auth::with_named(&token, &named).counting(shared.metrics.clone());
         let router = router(&shared, auth.clone(), tls).await?;
         shared
             .handle_requests()
@@ -421,6 +450,15 @@ impl CoordinatorBuilder {
             .map_err(|e| ServiceError::Server(e.message().to_string()))?;
         let ticks = spawn_ticks(shared.clone(), shutdown_rx.clone());
         let statistics = statistics::spawn(keeper, shutdown_rx.clone());
+        let metrics_addr = match &metrics_listener {
+            Some(l) => Some(
+                l.local_addr()
+                    .map_err(|e| transport("metrics listener address", e))?,
+            ),
+            None => None,
+        };
+        let metrics = metrics_listener
+            .map(|l| tokio::spawn(metrics::serve(l, shared.clone(), shutdown_rx.clone())));
         let server = tokio::spawn(serve(router, listener, shutdown_rx));
         Ok(Running {
             addr,
@@ -428,6 +466,8 @@ impl CoordinatorBuilder {
             server,
             ticks,
             statistics,
+            metrics,
+            metrics_addr,
             shutdown: shutdown_tx,
             auth,
         })

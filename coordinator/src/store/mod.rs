@@ -74,6 +74,17 @@ pub trait CampaignStore: Send + Sync + 'static {
     /// Waits until every write set queued before this call is committed.
     async fn sync(&self) -> Result<(), StoreError>;
 
+    /// How long the store's commits took, if it measures them (the SQLite store's writer does; the
+    /// `wvbi_store_commit_seconds` metric).
+    fn commit_latency(&self) -> Option<std::sync::Arc<crate::metrics::Histogram>> {
+        None
+    }
+
+    /// The store's database file, if it has one (the first line of `wvbi status` names it).
+    fn database_path(&self) -> Option<&Path> {
+        None
+    }
+
     /// Queues a write set and waits until it is committed.
     async fn commit(&self, w: WriteSet) -> Result<(), StoreError> {
         self.commit_queued(w).await

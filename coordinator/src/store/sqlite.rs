@@ -9,7 +9,7 @@
 
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -20,6 +20,7 @@ use wvbi_core::seeds::{road_record_seed, wind_record_seed};
 use super::sqlite_open;
 use super::writer::Writer;
 use super::*;
+use crate::metrics::Histogram;
 
 /// The embedded migrations (`migrations/` at the workspace root).
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
@@ -104,6 +105,8 @@ pub struct SqliteStore {
     coordinator: bool,
     /// A reader of a database of an older schema reads a migrated copy kept here.
     _copy: Option<tempfile::TempDir>,
+    /// How long the writer's transactions took.
+    commits: Arc<Histogram>,
 }
 
 impl SqliteStore {
@@ -154,6 +157,7 @@ impl SqliteStore {
                 lock: Mutex::new(None),
                 coordinator: false,
                 _copy: None,
+                commits: Arc::new(Histogram::new(crate::metrics::COMMIT_BUCKETS)),
             }),
             sqlite_open::Schema::Blank => {
                 pool.close().await;
@@ -225,7 +229,8 @@ impl SqliteStore {
         let conn = SqliteConnection::connect_with(&options(path, false, 1024, coordinator))
             .await
             .map_err(open_err)?;
-        let (writer, task) = Writer::start(conn, path.to_path_buf());
+        let commits = Arc::new(Histogram::new(crate::metrics::COMMIT_BUCKETS));
+        let (writer, task) = Writer::start(conn, path.to_path_buf(), commits.clone());
         Ok(SqliteStore {
             path: path.to_path_buf(),
             pool,
@@ -234,6 +239,7 @@ impl SqliteStore {
             lock: Mutex::new(lock),
             coordinator,
             _copy: copy,
+            commits,
         })
     }
 
@@ -440,6 +446,14 @@ impl CampaignStore for SqliteStore {
                 Box::pin(async { Err(StoreError::WriterStopped("the store is closed".into())) })
             }
         }
+    }
+
+    fn commit_latency(&self) -> Option<Arc<Histogram>> {
+        Some(self.commits.clone())
+    }
+
+    fn database_path(&self) -> Option<&Path> {
+        Some(&self.path)
     }
 
     async fn sync(&self) -> Result<(), StoreError> {

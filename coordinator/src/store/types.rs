@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use wvbi_core::config::CampaignSources;
 use wvbi_core::solver::AssessWindow;
 
@@ -234,7 +234,7 @@ pub struct CriticalValue {
 }
 
 /// One adaptive scenario's state as the store keeps it (docs/physics.md §8.5).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AdaptiveRow {
     pub scenario_id: i64,
     /// Records released: 0..released run, the rest are held.
@@ -427,7 +427,7 @@ impl Filter {
 }
 
 /// How many stored results one solver version computed.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct VersionCount {
     pub solver_version: String,
     pub results: u64,
@@ -512,7 +512,7 @@ pub struct Decided {
 }
 
 /// Progress of one scenario.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioStatus {
     pub id: i64,
     pub beta_deg: f64,
@@ -531,7 +531,7 @@ pub struct ScenarioStatus {
 }
 
 /// A registered worker, as `status` shows it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WorkerStatus {
     pub id: u64,
     pub name: String,
@@ -545,7 +545,7 @@ pub struct WorkerStatus {
 }
 
 /// Where a campaign stands.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Status {
     pub campaign: String,
     pub hash: String,

@@ -3,11 +3,13 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use sqlx::{Connection, QueryBuilder, SqliteConnection};
 use tokio::sync::{mpsc, oneshot};
 
 use super::{now_ms, sqlite_open, StoreError, WriteSet};
+use crate::metrics::Histogram;
 
 type Ack = oneshot::Sender<Result<(), String>>;
 
@@ -22,9 +24,11 @@ const GROUP: usize = 256;
 
 impl Writer {
     /// Starts the writer task on `conn`, a connection to the database `db`.
+    /// Each committed transaction's duration goes to `commits`.
     pub(super) fn start(
         mut conn: SqliteConnection,
         db: PathBuf,
+        commits: Arc<Histogram>,
     ) -> (Writer, tokio::task::JoinHandle<()>) {
         let (tx, mut rx) = mpsc::unbounded_channel::<(WriteSet, Ack)>();
         let handle = tokio::spawn(async move {
@@ -46,6 +50,7 @@ impl Writer {
                     }
                     continue;
                 }
+                let t0 = std::time::Instant::now();
                 let mut res = commit_batch(&mut conn, &batch).await;
                 if res.as_ref().is_err_and(sqlite_open::is_disk_full) {
                     // The batch was rolled back. Move the log into the database and truncate it, which
@@ -62,6 +67,7 @@ impl Writer {
                     }
                 }
                 if res.is_ok() {
+                    commits.observe(t0.elapsed());
                     wal.committed(&mut conn).await;
                 }
                 let res = res.map_err(|e| e.to_string());

@@ -142,3 +142,30 @@ pub fn worker(dir: &Path, addr: &str, token: &str) -> std::process::Child {
         .spawn()
         .expect("wvbi-worker starts")
 }
+
+/// Waits (bounded) until `cond` holds, polling every 100 ms; fails the test after `timeout_s`.
+pub fn wait_for(what: &str, timeout_s: u64, mut cond: impl FnMut() -> bool) {
+    let t0 = std::time::Instant::now();
+    while !cond() {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(timeout_s),
+            "timed out after {timeout_s} s waiting for {what}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
+/// Waits (bounded) for `child` to exit; kills it and fails the test after `timeout_s`.
+pub fn wait_exit(child: &mut std::process::Child, timeout_s: u64) -> std::process::ExitStatus {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            return s;
+        }
+        if t0.elapsed() > std::time::Duration::from_secs(timeout_s) {
+            let _ = child.kill();
+            panic!("process did not exit within {timeout_s} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
