@@ -9,12 +9,12 @@ mod common;
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use common::{
     assert_same_as_reference, ok, physics_rows, reference_run, run_in, serve, serve_with,
-    tiny_campaign, tiny_matrix, worker, wvbi, wvbi_worker,
+    tiny_campaign, tiny_matrix, wait_exit, wait_for, worker, wvbi, wvbi_worker,
 };
 
 fn status(dir: &Path, db: &str) -> serde_json::Value {
@@ -24,32 +24,6 @@ fn status(dir: &Path, db: &str) -> serde_json::Value {
 
 fn done(dir: &Path, db: &str) -> i64 {
     status(dir, db)["jobs"]["done"].as_i64().unwrap_or(0)
-}
-
-/// Waits (bounded) until `cond` holds.
-fn wait_for(what: &str, timeout_s: u64, mut cond: impl FnMut() -> bool) {
-    let t0 = Instant::now();
-    while !cond() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(timeout_s),
-            "timed out after {timeout_s} s waiting for {what}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-fn wait_exit(child: &mut Child, timeout_s: u64) -> std::process::ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            return s;
-        }
-        if t0.elapsed() > Duration::from_secs(timeout_s) {
-            let _ = child.kill();
-            panic!("process did not exit within {timeout_s} s");
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
 }
 
 #[test]

@@ -8,6 +8,7 @@ pub mod client;
 mod error;
 pub mod exec;
 pub mod fault;
+pub mod logging;
 
 pub use cache::{ByteSize, LruCache};
 pub use client::{result_message, run, Config, Exit, Fatal, Mode, Stats};
