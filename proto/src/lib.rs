@@ -204,6 +204,7 @@ mod tests {
                 ("ReportResults", "ReportRequest", "ReportResponse"),
                 ("FetchAsset", "FetchAssetRequest", "FetchAssetResponse"),
                 ("ReleaseJobs", "ReleaseRequest", "ReleaseResponse"),
+                ("Status", "StatusRequest", "StatusReply"),
             ]
         );
         assert!(service

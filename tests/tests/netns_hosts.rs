@@ -262,7 +262,9 @@ fn workers_in_their_own_network_namespaces_survive_a_cut_link_over_tls() {
         Ok(h) => h,
         Err(e) => return skip(&e),
     };
-    let records = 12;
+    // Enough work that worker 2 alone cannot finish it while worker 1 reconnects (TCP backs off for
+    // seconds after a cut; on an idle machine worker 2 ran the rest of 12 records first).
+    let records = 24;
     let matrix = tiny_matrix(records).replace("lease_s = 20", &format!("lease_s = {LEASE_S}"));
     let campaign = tiny_campaign(dir, "tiny", &matrix);
     let c = campaign.to_str().unwrap();

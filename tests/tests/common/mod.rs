@@ -16,13 +16,15 @@ pub fn root() -> PathBuf {
 }
 
 /// The workspace's binaries (`wvbi`, `wvbi-worker`) with the profile of this test: their folder,
-/// `target/<profile>`, after one `cargo build --workspace --tests --bins` per test process.
+/// `target/<profile>`, after one `cargo build --workspace --tests --bins` per `cargo test` run.
 ///
-/// Under `cargo test --workspace` that build finds everything fresh and takes seconds: it asks for the
-/// same units as the test run (the same packages, targets and so the same unified features). A
-/// narrower build (`-p wvbi-coordinator --bin wvbi`) resolves other features for shared dependencies
-/// and rebuilds them, minutes on two cores. Run alone (`cargo test -p wvbi-tests`) it builds what the
-/// workspace's tests need once.
+/// Under `cargo test --workspace` that build finds everything fresh: it asks for the same units as
+/// the test run (the same packages, targets and so the same unified features). A narrower build
+/// (`-p wvbi-coordinator --bin wvbi`) resolves other features for shared dependencies and rebuilds
+/// them, minutes on two cores. Run alone (`cargo test -p wvbi-tests`) it builds what the workspace's
+/// tests need once. Checking that everything is fresh still takes seconds, so the first test binary
+/// of a `cargo test` run leaves a stamp named after that cargo process (its id and start time, from
+/// `/proc`) and the others skip the build.
 fn binaries() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
@@ -32,6 +34,10 @@ fn binaries() -> &'static Path {
             .and_then(Path::parent)
             .expect("target/<profile>")
             .to_path_buf();
+        let stamp = cargo_run_id().map(|id| profile_dir.join(format!(".wvbi-tests-built-{id}")));
+        if stamp.as_ref().is_some_and(|s| s.exists()) {
+            return profile_dir;
+        }
         let release = profile_dir.file_name().is_some_and(|n| n == "release");
         let mut cmd = Command::new(env!("CARGO"));
         cmd.args(["build", "-q", "--workspace", "--tests", "--bins"])
@@ -58,8 +64,38 @@ fn binaries() -> &'static Path {
         }
         let status = cmd.status().expect("cargo runs");
         assert!(status.success(), "building the workspace's binaries failed");
+        if let Some(stamp) = stamp {
+            // Stamps of earlier runs go; a failed write only costs the next binary a build check.
+            if let Ok(entries) = std::fs::read_dir(&profile_dir) {
+                for e in entries.flatten() {
+                    if e.file_name()
+                        .to_string_lossy()
+                        .starts_with(".wvbi-tests-built-")
+                    {
+                        let _ = std::fs::remove_file(e.path());
+                    }
+                }
+            }
+            let _ = std::fs::write(&stamp, b"");
+        }
         profile_dir
     })
+}
+
+/// The `cargo test` run this test process belongs to: its parent's process id and start time (in
+/// clock ticks since boot, field 22 of `/proc/PID/stat`), so that a reused process id is another
+/// run. `None` off Linux or when the parent is not cargo.
+fn cargo_run_id() -> Option<String> {
+    let ppid = std::os::unix::process::parent_id();
+    let comm = std::fs::read_to_string(format!("/proc/{ppid}/comm")).ok()?;
+    if comm.trim() != "cargo" {
+        return None;
+    }
+    let stat = std::fs::read_to_string(format!("/proc/{ppid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces: count from after it.
+    let after = stat.rsplit_once(')')?.1;
+    let start = after.split_whitespace().nth(19)?;
+    Some(format!("{ppid}-{start}"))
 }
 
 /// Path of the `wvbi` binary of the same profile as this test, built on first use.
