@@ -7,15 +7,18 @@
 //! Exit status: 0 when the campaign is complete or after SIGTERM/SIGINT, in every state within a few
 //! seconds (jobs not started are handed back; running ones finish and are reported if they do within
 //! `STOP_GRACE`, 5 s, and otherwise handed back too; a coordinator that cannot be reached is not waited
-//! for, and a second signal ends the worker at once: what it did not report is run again); 3 when the coordinator refuses the token; 4 when the
-//! coordinator stayed unreachable for `--give-up-after` seconds; 1 on any other error that retrying
-//! cannot fix (among them a coordinator of another solver version, which refuses the worker). A
+//! for, and a second signal, 0.3 s or more after the first, ends the worker at once: what it did not
+//! report is run again); 3 when the coordinator refuses the token; 4 when the coordinator stayed
+//! unreachable for `--give-up-after` seconds; 1 on any other error that retrying cannot fix (among them a coordinator of another solver version, which refuses the worker). A
 //! coordinator that is down is retried with capped backoff.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+
+/// A signal this soon after the first one is taken as the same stop request delivered twice.
+const SECOND_SIGNAL_AFTER: std::time::Duration = std::time::Duration::from_millis(300);
 use wvbi_worker::logging::LogFormat;
 use wvbi_worker::{Config, Exit, Fatal, Mode};
 
@@ -109,25 +112,40 @@ fn main() -> ExitCode {
     };
     rt.block_on(async move {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        // Installed before any work starts, so that an early signal finds the handlers.
+        use tokio::signal::unix::{signal, SignalKind};
+        let (mut term, mut int) = match (
+            signal(SignalKind::terminate()),
+            signal(SignalKind::interrupt()),
+        ) {
+            (Ok(t), Ok(i)) => (t, i),
+            (Err(e), _) | (_, Err(e)) => {
+                wvbi_worker::error!("cannot install the signal handlers: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
         tokio::spawn(async move {
-            let mut term =
-                match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-                    Ok(s) => s,
-                    Err(_) => return,
-                };
             tokio::select! {
                 _ = term.recv() => {}
-                _ = tokio::signal::ctrl_c() => {}
+                _ = int.recv() => {}
             }
+            let first = std::time::Instant::now();
             tracing::info!(
                 "stopping: handing back jobs not started, finishing the others (at most {} s)",
                 wvbi_worker::client::STOP_GRACE.as_secs()
             );
             let _ = stop_tx.send(true);
             // A second signal ends the worker at once (its unreported jobs are run again elsewhere).
-            tokio::select! {
-                _ = term.recv() => {}
-                _ = tokio::signal::ctrl_c() => {}
+            // One that comes within SECOND_SIGNAL_AFTER of the first is the same request delivered twice
+            // (coreutils `timeout` signals the child and then its whole process group) and is ignored.
+            loop {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = int.recv() => {}
+                }
+                if first.elapsed() >= SECOND_SIGNAL_AFTER {
+                    break;
+                }
             }
             wvbi_worker::note!("stopped at once (second signal)");
             std::process::exit(0);

@@ -169,6 +169,12 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         None => Credentials::default(),
     };
     runtime()?.block_on(async move {
+        // The handlers go in before the address line is printed: a script that signals serve as soon as
+        // it has read the address must find them installed (else SIGTERM's default action kills it).
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut term = signal(SignalKind::terminate())?;
+        let mut int = signal(SignalKind::interrupt())?;
+        let mut hup = signal(SignalKind::hangup())?;
         let listener = tokio::net::TcpListener::bind(addr)
             .await
             .with_context(|| format!("--listen {addr}: cannot bind"))?;
@@ -220,15 +226,12 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         }
         let mut finished = running.shared.finished.subscribe();
         let mut broken = running.shared.broken.subscribe();
-        use tokio::signal::unix::{signal, SignalKind};
-        let mut term = signal(SignalKind::terminate())?;
-        let mut hup = signal(SignalKind::hangup())?;
         let reason = loop {
             tokio::select! {
                 _ = finished.wait_for(|v| *v) => break "complete",
                 _ = broken.changed() => break "store failed",
                 _ = term.recv() => break "terminated",
-                _ = tokio::signal::ctrl_c() => break "interrupted",
+                _ = int.recv() => break "interrupted",
                 _ = hup.recv() => reread_credentials(a.tokens_file.as_deref(), &running.auth),
             }
         };
