@@ -260,30 +260,43 @@ impl WindModel {
             row_starts[c] = starts;
         }
 
-        // Amplitudes and band variances.
+        // Amplitudes and band variances. The Kaimal PSD of each (component, frequency, point) is
+        // evaluated once (it enters both the band variance and the amplitude; its `pow` is most of the
+        // build), and once for points that share their σ and mean speed (the approach platforms at
+        // one height): the same inputs give the same bits, so this is the plain evaluation, faster.
+        let mut amp = vec![0.0; 3 * k_max * n];
         let mut psd_scale = vec![1.0; 3 * n];
         let mut band_variance = vec![0.0; 3 * n];
         for c in 0..3 {
-            for (j, p) in points.iter().enumerate() {
-                let sum: f64 = (1..=k_max)
-                    .map(|k| {
-                        s.kaimal_psd(c, k as f64 * s.df_hz, p.sigma[c], p.mean_speed) * s.df_hz
-                    })
-                    .sum();
-                let nominal = p.sigma[c] * p.sigma[c];
-                if s.variance == Variance::Nominal && sum > 0.0 {
-                    psd_scale[c * n + j] = nominal / sum;
-                }
-                band_variance[c * n + j] = sum * psd_scale[c * n + j];
-            }
-        }
-        let mut amp = vec![0.0; 3 * k_max * n];
-        for c in 0..3 {
+            let key = |p: &ModelPoint| (p.sigma[c].to_bits(), p.mean_speed.to_bits());
+            let same_as: Vec<Option<usize>> = (0..n)
+                .map(|j| (0..j).find(|&m| key(&points[m]) == key(&points[j])))
+                .collect();
+            // Σ_k G(f_k) Δf per point, each in ascending k from −0.0 as an iterator's sum.
+            let mut sum = vec![-0.0; n];
             for k in 1..=k_max {
                 let f = k as f64 * s.df_hz;
+                let row = &mut amp[(c * k_max + k - 1) * n..(c * k_max + k) * n];
                 for (j, p) in points.iter().enumerate() {
-                    let g = s.kaimal_psd(c, f, p.sigma[c], p.mean_speed) * psd_scale[c * n + j];
-                    amp[(c * k_max + k - 1) * n + j] = (2.0 * g * s.df_hz).sqrt();
+                    row[j] = match same_as[j] {
+                        Some(m) => row[m],
+                        None => s.kaimal_psd(c, f, p.sigma[c], p.mean_speed),
+                    };
+                    sum[j] += row[j] * s.df_hz;
+                }
+            }
+            for (j, p) in points.iter().enumerate() {
+                let nominal = p.sigma[c] * p.sigma[c];
+                if s.variance == Variance::Nominal && sum[j] > 0.0 {
+                    psd_scale[c * n + j] = nominal / sum[j];
+                }
+                band_variance[c * n + j] = sum[j] * psd_scale[c * n + j];
+            }
+            for k in 1..=k_max {
+                let row = &mut amp[(c * k_max + k - 1) * n..(c * k_max + k) * n];
+                for (j, a) in row.iter_mut().enumerate() {
+                    let g = *a * psd_scale[c * n + j];
+                    *a = (2.0 * g * s.df_hz).sqrt();
                 }
             }
         }
