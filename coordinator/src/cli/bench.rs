@@ -222,7 +222,7 @@ pub fn simulate(c: &Campaign, repeats: usize, json_out: bool) -> Result<()> {
             result["modes"], result["active_modes"], result["dof"]
         );
         outln!(
-            "  50 mph: {:>8.2} ms per simulation, {} steps (issue target: ≤ 20 ms; this machine's speed varies with load)",
+            "  50 mph: {:>8.2} ms per simulation, {} steps (issue target: ≤ 12 ms; this machine's speed varies with load)",
             g("ms_per_simulation_50mph"),
             result["steps_50mph"]
         );

@@ -76,6 +76,21 @@ fn with_records(text: &str, file: &Path, k: u64) -> Result<String> {
     Ok(toml::to_string(&v)?)
 }
 
+/// The wall time of the full campaign from a run of its first records: the run's wall time without
+/// its once-per-worker part, times `scale` (full records / records run), plus that part once. The
+/// once-per-worker part is the wind models' build (`fixed_cpu_s`, one model per wind group and gust,
+/// kept by the worker for the whole campaign), turned into wall time at the run's own ratio of wall to
+/// CPU time. Everything else (records, deck loads, roads, simulations, the coordinator's work) grows
+/// with the records.
+fn extrapolate(wall_s: f64, cpu_s: f64, fixed_cpu_s: f64, scale: f64) -> (f64, f64) {
+    let fixed_wall = if cpu_s > 0.0 && cpu_s.is_finite() {
+        (fixed_cpu_s * wall_s / cpu_s).clamp(0.0, wall_s)
+    } else {
+        0.0
+    };
+    (fixed_wall + (wall_s - fixed_wall) * scale, fixed_wall)
+}
+
 /// `wvbi bench campaign`.
 pub fn bench_campaign(
     file: &Path,
@@ -131,7 +146,7 @@ pub fn bench_campaign(
     let record_builds = c1.synthesized - c0.synthesized;
     let cpu_ms = cpu / sims.max(1) as f64 * 1000.0;
     let scale = full_records as f64 / k as f64;
-    let extrapolated = wall * scale;
+    let (extrapolated, fixed_wall) = extrapolate(wall, cpu, split[0].1, scale);
     let rss = peak_rss_mb();
     // The figure `wvbi plan` prices its estimate with (a failure to store it is only a warning).
     let stored = if cpu.is_finite() && sims > 0 {
@@ -190,6 +205,7 @@ pub fn bench_campaign(
                 "worker_peak_rss_mb": rss,
                 "full_expected_simulations": full_plan.jobs_expected,
                 "extrapolated_full_wall_s": extrapolated,
+                "extrapolation_once_per_worker_wall_s": fixed_wall,
                 "cost_file": stored.as_ref().map(|p| p.display().to_string()),
             })
         );
@@ -228,7 +244,7 @@ pub fn bench_campaign(
         rss.map_or("unknown".into(), |r| format!("{r:.0} MB"))
     );
     outln!(
-        "  the full campaign ({full_records} records, about {} simulations expected): about {} wall at this rate (this run × {scale:.1}; this machine's speed varies with load)",
+        "  the full campaign ({full_records} records, about {} simulations expected): about {} wall at this rate (this run × {scale:.1}, but its {fixed_wall:.1} s of wind-model builds once: a worker builds them once per campaign; this machine's speed varies with load)",
         full_plan.jobs_expected,
         super::progress::duration(extrapolated)
     );
@@ -239,4 +255,22 @@ pub fn bench_campaign(
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::extrapolate;
+
+    #[test]
+    fn the_wind_model_builds_are_counted_once_and_the_rest_scaled() {
+        // 100 s wall on 200 s CPU, 20 s CPU of it wind models (10 s wall), 20 times the records.
+        let (full, fixed) = extrapolate(100.0, 200.0, 20.0, 20.0);
+        assert_eq!(fixed, 10.0);
+        assert_eq!(full, 10.0 + 90.0 * 20.0);
+        // The whole run, or no CPU figure: plain scaling of what there is.
+        assert_eq!(extrapolate(100.0, 200.0, 20.0, 1.0).0, 100.0);
+        assert_eq!(extrapolate(100.0, f64::NAN, 20.0, 20.0), (2000.0, 0.0));
+        // A fixed part larger than the run (clock skew between the counters) is capped at the run.
+        assert_eq!(extrapolate(10.0, 10.0, 50.0, 5.0), (10.0, 10.0));
+    }
 }
