@@ -144,6 +144,8 @@ pub struct ExecStats {
     pub road_ns: AtomicU64,
     pub jobs: AtomicU64,
     pub solve_ns: AtomicU64,
+    /// Solver steps of the jobs that ran to a result (the states of their crossings).
+    pub steps: AtomicU64,
 }
 
 /// The counters of this process.
@@ -160,6 +162,7 @@ pub static STATS: ExecStats = ExecStats {
     road_ns: AtomicU64::new(0),
     jobs: AtomicU64::new(0),
     solve_ns: AtomicU64::new(0),
+    steps: AtomicU64::new(0),
 };
 
 /// The CPU time this thread has run, ns (Linux: the first field of /proc/thread-self/schedstat; 0
@@ -409,9 +412,13 @@ impl Executor {
             record: j.record,
             speed: j.speed_m_s,
         };
-        Ok(timed(&STATS.jobs, &STATS.solve_ns, || {
+        let result = timed(&STATS.jobs, &STATS.solve_ns, || {
             job::simulate(c, &self.modal, &job, &inputs, &road, probes, history)
-        })?)
+        })?;
+        STATS
+            .steps
+            .fetch_add(result.steps as u64, Ordering::Relaxed);
+        Ok(result)
     }
 }
 

@@ -25,6 +25,7 @@ struct Counters {
     road_s: f64,
     jobs: u64,
     solve_s: f64,
+    steps: u64,
 }
 
 fn counters() -> Counters {
@@ -43,6 +44,7 @@ fn counters() -> Counters {
         road_s: s(&STATS.road_ns),
         jobs: n(&STATS.jobs),
         solve_s: s(&STATS.solve_ns),
+        steps: n(&STATS.steps),
     }
 }
 
@@ -145,6 +147,17 @@ pub fn bench_campaign(
     let other = cpu - parts;
     let record_builds = c1.synthesized - c0.synthesized;
     let cpu_ms = cpu / sims.max(1) as f64 * 1000.0;
+    // The time stepping per solver step, to set beside `wvbi bench simulate`'s steps/s: the campaign's
+    // CPU per simulation over its stepping alone (steps × this) is what the other parts cost.
+    let steps = c1.steps - c0.steps;
+    let stepping_s = d(c0.solve_s, c1.solve_s);
+    let us_per_step = stepping_s / steps.max(1) as f64 * 1e6;
+    let mean_steps = steps as f64 / sims.max(1) as f64;
+    let cpu_over_stepping = if stepping_s > 0.0 {
+        cpu / stepping_s
+    } else {
+        f64::NAN
+    };
     let scale = full_records as f64 / k as f64;
     let (extrapolated, fixed_wall) = extrapolate(wall, cpu, split[0].1, scale);
     let rss = peak_rss_mb();
@@ -194,6 +207,10 @@ pub fn bench_campaign(
                 "simulations_per_s": sims as f64 / wall,
                 "cpu_s": cpu,
                 "cpu_ms_per_simulation": cpu_ms,
+                "steps": steps,
+                "mean_steps_per_simulation": mean_steps,
+                "time_stepping_us_per_step": us_per_step,
+                "cpu_over_time_stepping": cpu_over_stepping,
                 "split": split_json,
                 "record_builds": record_builds,
                 "records_reoriented": c1.reoriented - c0.reoriented,
@@ -220,6 +237,9 @@ pub fn bench_campaign(
     outln!(
         "  wall {wall:.1} s, {sims} simulations ({:.1}/s), CPU {cpu:.1} s = {cpu_ms:.1} ms per simulation",
         sims as f64 / wall
+    );
+    outln!(
+        "  time stepping {us_per_step:.2} µs per step, {mean_steps:.0} steps per simulation on average; the whole CPU is {cpu_over_stepping:.2} × the time stepping's"
     );
     outln!("  CPU split (CPU time of the solver threads inside each part):");
     for (name, s) in split {
