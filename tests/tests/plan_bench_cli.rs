@@ -143,10 +143,36 @@ fn bench_campaign_reports_its_split_and_builds_each_wind_record_once() {
         "deck_loads",
         "road",
         "time_stepping",
+        "parallel_helpers",
         "coordinator_store_and_other",
     ] {
         assert!(b["split"][k].is_number(), "split.{k} missing from {b}");
     }
+    // Every crossing of the quick campaign (1587 m at 20–80 mph, Δt = 0.01 s) has between 4438 (80 mph)
+    // and 17751 (20 mph) states; the step counter sums them.
+    let (steps, sims) = (
+        b["steps"].as_u64().unwrap(),
+        b["simulations"].as_u64().unwrap(),
+    );
+    assert!(
+        (4438 * sims..=17751 * sims).contains(&steps),
+        "{steps} steps for {sims} simulations"
+    );
+    assert_eq!(
+        b["mean_steps_per_simulation"].as_f64().unwrap(),
+        steps as f64 / sims as f64
+    );
+    // The wind models' build is counted once, the rest of the run twelve times (12 records of 1).
+    let (wall, once) = (
+        b["wall_s"].as_f64().unwrap(),
+        b["extrapolation_once_per_worker_wall_s"].as_f64().unwrap(),
+    );
+    assert!(once > 0.0 && once < wall, "{once} of {wall}");
+    let full = b["extrapolated_full_wall_s"].as_f64().unwrap();
+    assert!(
+        (full - (once + (wall - once) * 12.0)).abs() < 1e-9 * full,
+        "{b}"
+    );
     // Quick: Lane 1 at 70° and Lane 4 at 110° share one wind group; 3 gusts, 1 record: 3 distinct
     // records, each synthesised once and presented once the other way; deck loads per case angle.
     assert_eq!(b["records_distinct"], 3);

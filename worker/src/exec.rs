@@ -127,7 +127,8 @@ pub type InputKey = (i64, i64, u64);
 
 /// What the executors of this process built and ran, and the CPU time of the threads that ran each
 /// part (a part that runs in parallel inside, like a record's synthesis, counts only the CPU of the
-/// thread that asked for it; its helpers' CPU is not in any part). Read by `wvbi bench campaign`.
+/// thread that asked for it; its helpers' CPU is not in any part: `wvbi bench campaign` counts the
+/// threads of the rayon pool apart). Read by `wvbi bench campaign`.
 pub struct ExecStats {
     pub wind_models: AtomicU64,
     pub wind_model_ns: AtomicU64,

@@ -58,6 +58,28 @@ fn process_cpu_s() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
+/// CPU time (user + system), seconds, of this process's threads whose name starts with `prefix`, from
+/// /proc/self/task/*/stat (threads that have ended are not counted).
+fn threads_cpu_s(prefix: &str) -> Option<f64> {
+    let mut total = 0.0;
+    for t in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
+        let Ok(stat) = std::fs::read_to_string(t.path().join("stat")) else {
+            continue;
+        };
+        let Some((head, after)) = stat.rsplit_once(')') else {
+            continue;
+        };
+        let named = head
+            .split_once('(')
+            .is_some_and(|(_, name)| name.starts_with(prefix));
+        let f: Vec<&str> = after.split_whitespace().collect();
+        if let (true, Some(u), Some(s)) = (named, f.get(11), f.get(12)) {
+            total += u.parse::<f64>().unwrap_or(0.0) + s.parse::<f64>().unwrap_or(0.0);
+        }
+    }
+    Some(total / 100.0)
+}
+
 /// This process's peak resident set (VmHWM), MB.
 fn peak_rss_mb() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -117,7 +139,8 @@ pub fn bench_campaign(
     let full_plan = wvbi_core::plan::plan(&full);
     let dir = tempfile::tempdir()?;
     let db = dir.path().join("bench.wvbi.sqlite");
-    let (c0, cpu0) = (counters(), process_cpu_s());
+    let rayon_cpu = || threads_cpu_s(super::RAYON_THREAD_PREFIX);
+    let (c0, cpu0, par0) = (counters(), process_cpu_s(), rayon_cpu());
     let t0 = std::time::Instant::now();
     super::run::run_sources(
         &src,
@@ -128,7 +151,7 @@ pub fn bench_campaign(
         false,
     )?;
     let wall = t0.elapsed().as_secs_f64();
-    let (c1, cpu1) = (counters(), process_cpu_s());
+    let (c1, cpu1, par1) = (counters(), process_cpu_s(), rayon_cpu());
     let d = |a: f64, b: f64| b - a;
     let sims = c1.jobs - c0.jobs;
     let cpu = match (cpu0, cpu1) {
@@ -142,6 +165,13 @@ pub fn bench_campaign(
         ("deck_loads", d(c0.deck_loads_s, c1.deck_loads_s)),
         ("road", d(c0.road_s, c1.road_s)),
         ("time_stepping", d(c0.solve_s, c1.solve_s)),
+        (
+            "parallel_helpers",
+            match (par0, par1) {
+                (Some(a), Some(b)) => b - a,
+                _ => 0.0,
+            },
+        ),
     ];
     let parts: f64 = split.iter().map(|p| p.1).sum();
     let other = cpu - parts;
@@ -241,12 +271,12 @@ pub fn bench_campaign(
     outln!(
         "  time stepping {us_per_step:.2} µs per step, {mean_steps:.0} steps per simulation on average; the whole CPU is {cpu_over_stepping:.2} × the time stepping's"
     );
-    outln!("  CPU split (CPU time of the solver threads inside each part):");
+    outln!("  CPU split (CPU time of the solver threads inside each part; parallel_helpers: the rayon threads that run the parallel parts of record synthesis and deck loads):");
     for (name, s) in split {
         outln!("    {name:<22} {s:>8.1} s  ({:>4.1} %)", 100.0 * s / cpu);
     }
     outln!(
-        "    {:<22} {other:>8.1} s  ({:>4.1} %)  (the rest of the process CPU: coordinator, store, gRPC, and the helper threads of parallel parts)",
+        "    {:<22} {other:>8.1} s  ({:>4.1} %)  (the rest of the process CPU: coordinator, store, gRPC, solver threads between parts)",
         "coordinator, other",
         100.0 * other / cpu
     );

@@ -440,12 +440,18 @@ pub fn main() {
     }
 }
 
+/// The name prefix of the threads of the global rayon pool (the parallel parts of the inputs and the
+/// bootstrap), by which `wvbi bench campaign` finds their CPU time.
+pub const RAYON_THREAD_PREFIX: &str = "wvbi-rayon-";
+
 fn run(cli: Cli) -> Result<()> {
+    // The pool is named (without a name its threads take the name of the thread that first used it).
+    let mut pool =
+        rayon::ThreadPoolBuilder::new().thread_name(|i| format!("{RAYON_THREAD_PREFIX}{i}"));
     if let Some(n) = cli.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
-            .build_global()?;
+        pool = pool.num_threads(n.max(1));
     }
+    pool.build_global()?;
     match cli.command {
         Command::Inputs {
             which:
