@@ -499,7 +499,7 @@ mod tests {
                 })
             })
             .filter_map(|k| match a.state(k) {
-                Some(JobState::Done { eta_g }) => Some((k, JobState::Done { eta_g: *eta_g })),
+                Some(JobState::Done { eta_g }) => Some((k, JobState::Done { eta_g })),
                 _ => None,
             })
             .collect();

@@ -20,11 +20,12 @@ impl Scheduler {
         let mut ready = BTreeSet::new();
         let mut deadlines = BTreeSet::new();
         let cap = self.policy.max_attempts;
-        for (i, st) in self.jobs.iter().enumerate() {
+        for i in 0..self.jobs.len() {
             let k = JobKey {
                 chain: (i / n.max(1)) as u32,
                 speed: (i % n.max(1)) as u16,
             };
+            let st = &self.job(k).unwrap_or(JobState::Waiting);
             counts.add(st.kind(), 1);
             let (sc, r) = self.chains[k.chain as usize];
             match st {
@@ -105,9 +106,17 @@ impl Scheduler {
     /// parked or the first accident (never waiting: nothing would release it), and above that rung
     /// nothing is ready or leased, nor, above an accident, waiting.
     fn audit_ladders(&self) -> Result<(), String> {
-        let n = self.speeds as usize;
         for (chain, &(sc, r)) in self.chains.iter().enumerate() {
-            let st = |sp: u16| &self.jobs[chain * n + sp as usize];
+            let states: Vec<JobState> = (0..self.speeds)
+                .map(|speed| {
+                    let k = JobKey {
+                        chain: chain as u32,
+                        speed,
+                    };
+                    self.job(k).unwrap_or(JobState::Waiting)
+                })
+                .collect();
+            let st = |sp: u16| &states[sp as usize];
             let find = |f: &dyn Fn(&JobState) -> bool| (0..self.speeds).find(|sp| f(st(*sp)));
             if self.is_held(sc, r) {
                 if let Some(sp) = find(&|j| !matches!(j, JobState::Waiting)) {

@@ -79,7 +79,7 @@ impl Scheduler {
     pub(super) fn advance_ladder(&mut self, chain: u32) {
         let n = self.speeds;
         let eta = |s: &Self, sp: u16| match s.job(JobKey { chain, speed: sp }) {
-            Some(JobState::Done { eta_g }) => Some(*eta_g),
+            Some(JobState::Done { eta_g }) => Some(eta_g),
             _ => None,
         };
         // Walk the ladder from the bottom while results are known.
@@ -291,7 +291,7 @@ mod tests {
         s.supersede(&[JobKey { chain: 0, speed: 2 }]);
         assert_eq!(
             s.state(JobKey { chain: 0, speed: 2 }),
-            Some(&JobState::Ready { attempts: 0 })
+            Some(JobState::Ready { attempts: 0 })
         );
         assert_eq!(s.critical_speed(0), None);
         let l = s.lease(1, 0, 10, &none());
@@ -313,7 +313,7 @@ mod tests {
         );
         assert_eq!(
             s.state(JobKey { chain: 0, speed: 2 }),
-            Some(&JobState::Waiting)
+            Some(JobState::Waiting)
         );
     }
 }

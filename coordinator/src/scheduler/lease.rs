@@ -8,7 +8,7 @@
 use std::collections::HashSet;
 
 use super::order::{pick_order, LeaseView};
-use super::{EndedLeases, JobKey, JobState, Lease, Millis, Scheduler};
+use super::{EndedLeases, JobKey, JobState, Lease, Millis, Scheduler, Slot};
 
 /// The error of a job whose lease expired.
 const LEASE_EXPIRED: &str = "lease expired";
@@ -40,8 +40,8 @@ impl Scheduler {
                 chain,
                 speed: p.speed,
             };
-            let attempts = match self.job(job) {
-                Some(JobState::Ready { attempts }) => *attempts,
+            let attempts = match self.slot(job) {
+                Some(Slot::Ready { attempts }) => attempts,
                 _ => continue,
             };
             let attempt = attempts + 1;
@@ -78,12 +78,10 @@ impl Scheduler {
         let deadline = now + self.policy.lease_ms;
         let mut cancelled = Vec::new();
         for j in jobs {
-            let old = match self.job_mut(*j) {
-                Some(JobState::Leased {
-                    worker: w,
-                    deadline: d,
-                    ..
-                }) if *w == worker => Some(std::mem::replace(d, deadline)),
+            let old = match (self.slot(*j), self.leases.get_mut(j)) {
+                (Some(Slot::Leased { .. }), Some((w, d))) if *w == worker => {
+                    Some(std::mem::replace(d, deadline))
+                }
                 _ => None,
             };
             match (old, self.job(*j)) {
@@ -95,7 +93,7 @@ impl Scheduler {
                 // A ready job the worker is still running (its lease expired, or was voided by a
                 // restart of the coordinator): it adopts it rather than throwing the work away. Only
                 // the holder of the job's latest lease may: a job it never held is refused.
-                (None, Some(&JobState::Ready { attempts }))
+                (None, Some(JobState::Ready { attempts }))
                     if self.adoptable(*j) == Some(worker) =>
                 {
                     self.pop_ready(*j);
@@ -122,7 +120,7 @@ impl Scheduler {
     pub fn release(&mut self, worker: u64, jobs: &[JobKey]) -> usize {
         let mut n = 0;
         for &j in jobs {
-            if let Some(&JobState::Leased {
+            if let Some(JobState::Leased {
                 worker: w, attempt, ..
             }) = self.job(j)
             {
@@ -158,8 +156,7 @@ impl Scheduler {
                 deadline,
             }) = self.job(job)
             {
-                if *deadline == d {
-                    let (worker, attempt) = (*worker, *attempt);
+                if deadline == d {
                     self.lease_ended(job, worker);
                     self.requeue(job, attempt, LEASE_EXPIRED.into());
                     n += 1;
@@ -191,7 +188,7 @@ impl Scheduler {
     /// Whether `worker` holds the lease of `job` under `attempt` (the failures it reports count only
     /// then).
     pub fn holds(&self, job: JobKey, worker: u64, attempt: u32) -> bool {
-        matches!(self.job(job), Some(JobState::Leased { worker: w, attempt: a, .. }) if *w == worker && *a == attempt)
+        matches!(self.job(job), Some(JobState::Leased { worker: w, attempt: a, .. }) if w == worker && a == attempt)
     }
 
     /// Whether a result of `job` from `worker` may be taken: from the job's current lease holder, or
@@ -199,7 +196,7 @@ impl Scheduler {
     /// with a result takes none (a later report is a duplicate either way).
     pub fn may_report(&self, job: JobKey, worker: u64) -> bool {
         match self.job(job) {
-            Some(JobState::Leased { worker: w, .. }) if *w == worker => true,
+            Some(JobState::Leased { worker: w, .. }) if w == worker => true,
             _ => self
                 .ended
                 .get(&job)
@@ -244,7 +241,7 @@ impl Scheduler {
                 worker: w,
                 attempt: a,
                 ..
-            }) if *a == attempt && *w == worker => {
+            }) if a == attempt && w == worker => {
                 self.not_adoptable(job);
                 let attempts = if retryable {
                     self.reported_errors.insert(job, error.clone());
@@ -268,7 +265,7 @@ impl Scheduler {
             .jobs
             .iter()
             .enumerate()
-            .filter(|(_, s)| matches!(s, JobState::Failed { .. }))
+            .filter(|(_, s)| matches!(s, Slot::Failed { .. }))
             .map(|(i, _)| JobKey {
                 chain: (i / n) as u32,
                 speed: (i % n) as u16,
@@ -294,7 +291,7 @@ impl Scheduler {
     /// Removes a job's lease deadline, if it has one.
     pub(super) fn drop_deadline(&mut self, job: JobKey) {
         if let Some(JobState::Leased { deadline, .. }) = self.job(job) {
-            self.deadlines.remove(&(*deadline, job));
+            self.deadlines.remove(&(deadline, job));
         }
     }
 }
@@ -322,7 +319,7 @@ mod tests {
         assert_eq!(s.complete(l[0].job, 0.3), ReportOutcome::Accepted);
         // The second worker's report of the same job is a duplicate and changes nothing.
         assert_eq!(s.complete(l2[0].job, 9.9), ReportOutcome::Duplicate);
-        assert_eq!(s.state(l[0].job), Some(&JobState::Done { eta_g: 0.3 }));
+        assert_eq!(s.state(l[0].job), Some(JobState::Done { eta_g: 0.3 }));
         // A job that keeps timing out is parked after three attempts.
         let next = JobKey { chain: 0, speed: 1 };
         for (i, t0) in [2000, 4000, 6000].into_iter().enumerate() {
@@ -355,7 +352,7 @@ mod tests {
         assert_eq!(s.expire(20 + 60_000), 1);
         assert_eq!(
             s.state(job),
-            Some(&JobState::Failed {
+            Some(JobState::Failed {
                 attempts: 3,
                 error: "lease expired; an earlier attempt failed: boom again".into()
             })
@@ -368,7 +365,7 @@ mod tests {
         }
         assert_eq!(
             s.state(job),
-            Some(&JobState::Failed {
+            Some(JobState::Failed {
                 attempts: 3,
                 error: "lease expired".into()
             })
@@ -393,7 +390,7 @@ mod tests {
         s.fail(l[0].job, 1, 2, "bad input".into(), false);
         assert_eq!(
             s.state(l[0].job),
-            Some(&JobState::Failed {
+            Some(JobState::Failed {
                 attempts: 3,
                 error: "bad input".into()
             })
@@ -457,7 +454,7 @@ mod tests {
         assert_eq!(s.retry_failed(), 1);
         assert_eq!(
             s.state(JobKey { chain: 0, speed: 2 }),
-            Some(&JobState::Waiting)
+            Some(JobState::Waiting)
         );
         assert_eq!(s.audit(), Ok(()));
         for (rung, eta) in [(0, 0.2), (1, 0.4)] {
@@ -482,7 +479,7 @@ mod tests {
         assert_eq!(s.retry_failed(), 1);
         assert_eq!(
             s.state(JobKey { chain: 0, speed: 2 }),
-            Some(&JobState::Skipped)
+            Some(JobState::Skipped)
         );
         assert!(s.finished());
     }
@@ -505,7 +502,7 @@ mod tests {
         };
         assert_eq!(
             s.state(kept),
-            Some(&JobState::Leased {
+            Some(JobState::Leased {
                 worker: 7,
                 attempt: 2,
                 deadline: 2100
@@ -547,7 +544,7 @@ mod tests {
         assert_eq!(s.heartbeat(8, 3000, &[a]).1, vec![]);
         assert_eq!(
             s.state(a),
-            Some(&JobState::Leased {
+            Some(JobState::Leased {
                 worker: 8,
                 attempt: 3,
                 deadline: 4000
@@ -575,14 +572,14 @@ mod tests {
         )];
         let mut s = Scheduler::restore(policy(false), vec![0], 1, &[(0, 0)], known);
         let k = JobKey { chain: 0, speed: 0 };
-        assert_eq!(s.state(k), Some(&JobState::Ready { attempts: 2 }));
+        assert_eq!(s.state(k), Some(JobState::Ready { attempts: 2 }));
         assert_eq!(s.adoptable(k), Some(4));
         assert!(s.may_report(k, 4) && !s.may_report(k, 5));
         // Its holder takes it back under the same attempt number: attempts never pass max_attempts.
         assert_eq!(s.heartbeat(4, 10, &[k]).1, vec![]);
         assert_eq!(
             s.state(k),
-            Some(&JobState::Leased {
+            Some(JobState::Leased {
                 worker: 4,
                 attempt: 3,
                 deadline: 1010

@@ -29,6 +29,7 @@ use std::collections::{BTreeSet, HashMap};
 
 pub use adaptive::{AdaptivePlan, AdaptiveStage, AdaptiveStatus};
 pub use ready::{MAX_RECORDS, MAX_SCENARIOS, MAX_SPEEDS};
+use state::Slot;
 pub use state::{
     CriticalSpeed, JobKey, JobState, Lease, LeaseOrder, Millis, Policy, ReportOutcome, StateCounts,
     StateKind, UnknownState,
@@ -45,8 +46,11 @@ pub struct Scheduler {
     /// Wind record id of each scenario's records: chains of scenarios with the same id share records.
     wind_group: Vec<u32>,
     quota: Vec<u64>,
-    /// Job states, dense: `jobs[chain * speeds + speed]`.
-    jobs: Vec<JobState>,
+    /// Job states, dense: `jobs[chain * speeds + speed]`; the holder and deadline of each leased job
+    /// are in `leases`, the error of each failed one in `errors`.
+    jobs: Vec<Slot>,
+    leases: HashMap<JobKey, (u64, Millis)>,
+    errors: HashMap<JobKey, String>,
     /// Ready jobs by (record, scenario, speed).
     ready: ReadyIndex,
     /// Lease deadlines, so that expiry costs O(expired) instead of a scan of every job.
@@ -56,6 +60,9 @@ pub struct Scheduler {
     /// Jobs by state.
     counts: StateCounts,
     changed_jobs: Vec<JobKey>,
+    /// The journal holds every job, whatever `changed_jobs` says: a restore touches them all, and
+    /// journals them so without a key per change (two per job and more, before).
+    changed_all: bool,
     changed_chains: Vec<u32>,
     /// Attempts of waiting jobs that had some ([`Scheduler::restore`] leaves them waiting for their
     /// ladder or the adaptive design): kept until the job is released, so that the store keeps them
@@ -125,12 +132,15 @@ impl Scheduler {
             wind_group,
             quota: vec![0; quota.len()],
             jobs: Vec::new(),
+            leases: HashMap::new(),
+            errors: HashMap::new(),
             ready: ReadyIndex::default(),
             deadlines: BTreeSet::new(),
             critical: HashMap::new(),
             chain_of: HashMap::new(),
             counts: StateCounts::default(),
             changed_jobs: Vec::new(),
+            changed_all: false,
             changed_chains: Vec::new(),
             restored_attempts: HashMap::new(),
             reported_errors: HashMap::new(),
@@ -184,7 +194,7 @@ impl Scheduler {
         self.chains[chain as usize]
     }
 
-    pub fn state(&self, job: JobKey) -> Option<&JobState> {
+    pub fn state(&self, job: JobKey) -> Option<JobState> {
         self.job(job)
     }
 
@@ -198,19 +208,34 @@ impl Scheduler {
         k.chain as usize * self.speeds as usize + k.speed as usize
     }
 
-    fn job(&self, k: JobKey) -> Option<&JobState> {
+    /// A job's slot in the table.
+    fn slot(&self, k: JobKey) -> Option<Slot> {
         if k.speed >= self.speeds {
             return None;
         }
-        self.jobs.get(self.index(k))
+        self.jobs.get(self.index(k)).copied()
     }
 
-    fn job_mut(&mut self, k: JobKey) -> Option<&mut JobState> {
-        if k.speed >= self.speeds {
-            return None;
-        }
-        let i = self.index(k);
-        self.jobs.get_mut(i)
+    /// A job's state, from its slot and the tables beside it.
+    fn job(&self, k: JobKey) -> Option<JobState> {
+        Some(match self.slot(k)? {
+            Slot::Waiting => JobState::Waiting,
+            Slot::Ready { attempts } => JobState::Ready { attempts },
+            Slot::Leased { attempt } => {
+                let (worker, deadline) = self.leases.get(&k).copied().unwrap_or_default();
+                JobState::Leased {
+                    worker,
+                    attempt,
+                    deadline,
+                }
+            }
+            Slot::Done { eta_g } => JobState::Done { eta_g },
+            Slot::Skipped => JobState::Skipped,
+            Slot::Failed { attempts } => JobState::Failed {
+                attempts,
+                error: self.errors.get(&k).cloned().unwrap_or_default(),
+            },
+        })
     }
 
     /// Sets a job's state, keeping the counts and journalling the change.
@@ -218,12 +243,43 @@ impl Scheduler {
         let i = self.index(job);
         if i >= self.jobs.len() {
             self.counts.waiting += i + 1 - self.jobs.len();
-            self.jobs.resize(i + 1, JobState::Waiting);
+            self.jobs.resize(i + 1, Slot::Waiting);
         }
         *self.counts.get_mut(st.kind()) += 1;
-        let old = std::mem::replace(&mut self.jobs[i], st);
+        let slot = match st {
+            JobState::Waiting => Slot::Waiting,
+            JobState::Ready { attempts } => Slot::Ready { attempts },
+            JobState::Leased {
+                worker,
+                attempt,
+                deadline,
+            } => {
+                self.leases.insert(job, (worker, deadline));
+                Slot::Leased { attempt }
+            }
+            JobState::Done { eta_g } => Slot::Done { eta_g },
+            JobState::Skipped => Slot::Skipped,
+            JobState::Failed { attempts, error } => {
+                self.errors.insert(job, error);
+                Slot::Failed { attempts }
+            }
+        };
+        let old = std::mem::replace(&mut self.jobs[i], slot);
         *self.counts.get_mut(old.kind()) -= 1;
-        self.changed_jobs.push(job);
+        match (old, slot) {
+            (Slot::Leased { .. }, Slot::Leased { .. })
+            | (Slot::Failed { .. }, Slot::Failed { .. }) => {}
+            (Slot::Leased { .. }, _) => {
+                self.leases.remove(&job);
+            }
+            (Slot::Failed { .. }, _) => {
+                self.errors.remove(&job);
+            }
+            _ => {}
+        }
+        if !self.changed_all {
+            self.changed_jobs.push(job);
+        }
     }
 
     /// The attempts of a waiting job: those it had when a restore left it waiting (0 for most).

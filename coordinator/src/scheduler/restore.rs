@@ -33,20 +33,15 @@ impl Scheduler {
     ) -> Self {
         let n_sc = wind_group.len();
         let mut s = Scheduler::with_plan(policy, wind_group, vec![0; n_sc], speeds, plan);
-        s.jobs.reserve_exact(chains.len() * speeds as usize);
+        // Every job starts waiting, and is in the journal.
+        let n_jobs = chains.len() * speeds as usize;
+        s.jobs = vec![super::Slot::Waiting; n_jobs];
+        s.counts.waiting += n_jobs;
+        s.changed_all = true;
         for (i, &(sc, r)) in chains.iter().enumerate() {
             s.chains.push((sc, r));
             s.chain_of.insert((sc, r), i as u32);
             s.quota[sc as usize] = s.quota[sc as usize].max(r + 1);
-            for sp in 0..speeds {
-                s.set(
-                    JobKey {
-                        chain: i as u32,
-                        speed: sp,
-                    },
-                    JobState::Waiting,
-                );
-            }
         }
         let mut touched = Vec::new();
         for (k, st) in known {
@@ -88,7 +83,7 @@ impl Scheduler {
                 let k = JobKey { chain, speed: sp };
                 // Without early stopping every open rung is ready; with it, the walk below releases one.
                 let (attempts, ready) = match s.job(k) {
-                    Some(JobState::Ready { attempts }) => (Some(*attempts), true),
+                    Some(JobState::Ready { attempts }) => (Some(attempts), true),
                     Some(JobState::Waiting) => (Some(0), false),
                     _ => (None, false),
                 };
@@ -133,10 +128,17 @@ impl Scheduler {
     /// The jobs and chains whose state changed since the last call, for the shell to persist (a job may
     /// appear more than once; its current [`Scheduler::state`] is what counts).
     pub fn drain_changes(&mut self) -> (Vec<JobKey>, Vec<u32>) {
-        (
-            std::mem::take(&mut self.changed_jobs),
-            std::mem::take(&mut self.changed_chains),
-        )
+        let mut jobs = std::mem::take(&mut self.changed_jobs);
+        if std::mem::take(&mut self.changed_all) {
+            let n = self.speeds as usize;
+            jobs = (0..self.jobs.len())
+                .map(|i| JobKey {
+                    chain: (i / n) as u32,
+                    speed: (i % n) as u16,
+                })
+                .collect();
+        }
+        (jobs, std::mem::take(&mut self.changed_chains))
     }
 }
 
@@ -187,14 +189,14 @@ mod tests {
                 Some(plan.clone()),
             );
             assert_eq!(s.adaptive_status(0).unwrap().released, 2, "{known:?}");
-            assert_eq!(s.state(k), Some(&JobState::Waiting));
+            assert_eq!(s.state(k), Some(JobState::Waiting));
             assert_eq!(s.audit(), Ok(()));
         }
         // An attempt that counts keeps it released.
         let known = vec![(k, JobState::Ready { attempts: 1 })];
         let s = Scheduler::restore_adaptive(policy(true), vec![0], 2, &chains, known, Some(plan));
         assert_eq!(s.adaptive_status(0).unwrap().released, 4);
-        assert_eq!(s.state(k), Some(&JobState::Ready { attempts: 1 }));
+        assert_eq!(s.state(k), Some(JobState::Ready { attempts: 1 }));
     }
 
     #[test]
@@ -278,7 +280,7 @@ mod tests {
         assert_eq!(r.critical_speed(0), None);
         assert_eq!(
             r.state(JobKey { chain: 0, speed: 3 }),
-            Some(&JobState::Ready { attempts: 0 })
+            Some(JobState::Ready { attempts: 0 })
         );
     }
 }

@@ -40,6 +40,31 @@ pub enum JobState {
     },
 }
 
+/// A job's state as the scheduler's table keeps it: a [`JobState`] in 16 bytes, with a lease's holder
+/// and deadline, and a parked job's error, kept beside the table (few jobs have them at a time).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Slot {
+    Waiting,
+    Ready { attempts: u32 },
+    Leased { attempt: u32 },
+    Done { eta_g: f64 },
+    Skipped,
+    Failed { attempts: u32 },
+}
+
+impl Slot {
+    pub(super) fn kind(self) -> StateKind {
+        match self {
+            Slot::Waiting => StateKind::Waiting,
+            Slot::Ready { .. } => StateKind::Ready,
+            Slot::Leased { .. } => StateKind::Leased,
+            Slot::Done { .. } => StateKind::Done,
+            Slot::Skipped => StateKind::Skipped,
+            Slot::Failed { .. } => StateKind::Failed,
+        }
+    }
+}
+
 impl JobState {
     /// The kind of state, without its data.
     pub fn kind(&self) -> StateKind {
@@ -250,6 +275,7 @@ mod tests {
         );
         assert_eq!(JobState::Done { eta_g: 0.5 }.as_str(), "done");
         assert_eq!(JobState::Ready { attempts: 1 }.kind(), StateKind::Ready);
+        assert_eq!(std::mem::size_of::<Slot>(), 16);
     }
 
     #[test]

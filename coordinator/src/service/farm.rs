@@ -1,7 +1,7 @@
 //! The campaign state behind the service's lock: the scheduler, the loaded store rows it indexes, and
 //! the workers seen in this run; [`Farm::drain`] turns the scheduler's changes into store writes.
 
-use std::collections::{HashMap, HashSet, VecDeque};
+use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::Arc;
 
@@ -9,13 +9,11 @@ use wvbi_core::seeds::milli;
 use wvbi_core::solver::AssessWindow;
 use wvbi_proto::v1 as pb;
 
+use super::ready_age::ReadyAge;
 use crate::scheduler::{AdaptivePlan, CriticalSpeed, JobKey, JobState, Millis, Policy, Scheduler};
 use crate::store::{
     AdaptiveRow, CriticalRow, CriticalValue, Governing, JobUpdate, Loaded, StateKind, WriteSet,
 };
-
-/// `Farm::ready_since` of a job that is not ready.
-const NOT_READY: Millis = Millis::MIN;
 
 /// What the coordinator knows about a worker in this run.
 #[derive(Debug, Clone)]
@@ -32,12 +30,22 @@ pub struct WorkerInfo {
     pub told_complete: bool,
 }
 
+/// Job id of each (chain, rung) by index, and (chain, rung) of each job id − 1.
+type JobTable = (Vec<u32>, Vec<(u32, u16)>);
+
 /// The campaign state behind the lock.
 pub struct Farm {
     pub sched: Scheduler,
+    /// The store's campaign, less what only the restore needs (its `jobs`, `job_states` and `known`
+    /// are emptied once the farm is built: [`Farm::job_keys`] and [`Farm::key`] say what `jobs` said).
     pub loaded: Loaded,
-    /// Job id of (chain, rung): `job_ids[chain * speeds + rung]`.
-    job_ids: Vec<u32>,
+    /// Every job: as many as the store holds.
+    n_jobs: usize,
+    /// Job id of (chain, rung), `job_ids[chain * speeds + rung]`, and (chain, rung) of a job id − 1;
+    /// `None` while every job id is `chain * speeds + rung + 1` (the store numbers the jobs of a campaign
+    /// so; only rungs added to a running campaign come out of that order), which saves the two tables'
+    /// 12 bytes per job.
+    job_table: Option<JobTable>,
     /// The governing mode of each job's assessed η_G, once it has a result: `modes[chain * speeds +
     /// rung]` (the mode of a V_c is that of its first accident).
     modes: Vec<Option<Governing>>,
@@ -56,10 +64,9 @@ pub struct Farm {
     pub instances: HashMap<String, (u64, String)>,
     /// The rules every reported result must pass (`None` only in tests of the scheduler's shell).
     pub rules: Option<wvbi_core::result_rules::ResultRules>,
-    /// Since when each ready job is ready, by the job's index (`chain * speeds + rung`; `NOT_READY`
-    /// for the others), and the jobs in the order they became ready: [`Farm::oldest_ready`].
-    ready_since: Vec<Millis>,
-    ready_order: VecDeque<(Millis, u32)>,
+    /// Since when each ready job is ready, by the job's index (`chain * speeds + rung`):
+    /// [`Farm::oldest_ready`].
+    ready_age: ReadyAge,
     /// The time the service's calls see: the system clock, unless a simulation set its own
     /// ([`Farm::simulate_clock`]).
     clock: Option<Arc<AtomicI64>>,
@@ -104,7 +111,7 @@ impl Farm {
 
     /// [`Farm::new`] for a campaign with an adaptive records design (`plan`).
     pub fn with_adaptive(
-        loaded: Loaded,
+        mut loaded: Loaded,
         policy: Policy,
         assess: AssessWindow,
         plan: Option<AdaptivePlan>,
@@ -125,11 +132,20 @@ impl Farm {
             .iter()
             .map(|c| (c.scenario, c.record))
             .collect();
-        let mut job_ids = vec![0u32; chains.len() * speeds as usize];
-        for (i, &(chain, rung)) in loaded.jobs.iter().enumerate() {
-            job_ids[chain as usize * speeds as usize + rung as usize] = i as u32 + 1;
-        }
-        let mut modes = vec![None; job_ids.len()];
+        let n_jobs = chains.len() * speeds as usize;
+        let in_order =
+            loaded.jobs.len() == n_jobs
+                && loaded.jobs.iter().enumerate().all(|(i, &(chain, rung))| {
+                    chain as usize * speeds as usize + rung as usize == i
+                });
+        let job_ids = (!in_order).then(|| {
+            let mut job_ids = vec![0u32; n_jobs];
+            for (i, &(chain, rung)) in loaded.jobs.iter().enumerate() {
+                job_ids[chain as usize * speeds as usize + rung as usize] = i as u32 + 1;
+            }
+            job_ids
+        });
+        let mut modes = vec![None; n_jobs];
         // Jobs stored ready whose latest lease ended by expiry: its holder may still take them back.
         let mut expired_holders = Vec::new();
         let known: Vec<(JobKey, JobState)> = loaded
@@ -160,6 +176,10 @@ impl Farm {
         for (k, o) in expired_holders {
             sched.lease_ended(k, o);
         }
+        // What only the restore needed (the job table stays only when ids are out of order).
+        let keys = std::mem::take(&mut loaded.jobs);
+        let job_table = job_ids.map(|ids| (ids, keys));
+        loaded.known = Vec::new();
         let next_worker = loaded.max_worker_id + 1;
         let instances = loaded
             .workers
@@ -169,7 +189,8 @@ impl Farm {
         let mut farm = Farm {
             sched,
             loaded,
-            job_ids,
+            n_jobs,
+            job_table,
             modes,
             adaptive,
             group_of,
@@ -180,18 +201,17 @@ impl Farm {
             accepted: 0,
             instances,
             rules: None,
-            ready_since: Vec::new(),
-            ready_order: VecDeque::new(),
+            ready_age: ReadyAge::default(),
             clock: None,
         };
         farm.journal_only_differences();
+        farm.loaded.job_states = Vec::new();
         farm.ready_since_start();
         farm
     }
 
     /// After a restore, keeps in the scheduler's journal only what differs from the store.
     fn journal_only_differences(&mut self) {
-        let n = self.speeds();
         let (jobs, mut chains_changed) = self.sched.drain_changes();
         // A chain the restore left undecided is not in the journal (this scheduler never decided
         // it), though the store may hold a V_c for it: one that a speed added below it voided.
@@ -206,9 +226,9 @@ impl Farm {
         let keep: HashSet<JobKey> = jobs
             .into_iter()
             .filter(|k| {
-                let id = self.job_ids[k.chain as usize * n + k.speed as usize] as usize;
+                let id = self.job_id(*k) as usize;
                 let stored = self.loaded.job_states.get(id.wrapping_sub(1)).copied();
-                self.sched.state(*k).map(JobState::kind) != stored
+                self.sched.state(*k).as_ref().map(JobState::kind) != stored
             })
             .collect();
         let chains_keep: Vec<u32> = chains_changed
@@ -257,13 +277,37 @@ impl Farm {
 
     /// The job id of a scheduler key.
     pub fn job_id(&self, k: JobKey) -> u64 {
-        self.job_ids[k.chain as usize * self.speeds() + k.speed as usize] as u64
+        let i = k.chain as usize * self.speeds() + k.speed as usize;
+        match &self.job_table {
+            Some((ids, _)) => ids[i] as u64,
+            None => {
+                assert!(i < self.n_jobs, "job {k:?} is not in the campaign");
+                i as u64 + 1
+            }
+        }
     }
 
     /// The scheduler key of a job id.
     pub fn key(&self, id: u64) -> Option<JobKey> {
-        let (chain, speed) = *self.loaded.jobs.get((id as usize).checked_sub(1)?)?;
+        let i = (id as usize).checked_sub(1)?;
+        let (chain, speed) = match &self.job_table {
+            Some((_, keys)) => *keys.get(i)?,
+            None if i < self.n_jobs => {
+                let n = self.speeds();
+                ((i / n) as u32, (i % n) as u16)
+            }
+            None => return None,
+        };
         Some(JobKey { chain, speed })
+    }
+
+    /// (chain, rung) of every job, by job id − 1 (what the store loaded).
+    pub fn job_keys(&self) -> impl Iterator<Item = (u32, u16)> + '_ {
+        let n = match &self.job_table {
+            Some((_, keys)) => keys.len(),
+            None => self.n_jobs,
+        };
+        (1..=n as u64).filter_map(|id| self.key(id).map(|k| (k.chain, k.speed)))
     }
 
     /// The governing mode of a chain's first accident (none when censored or unknown).
@@ -331,25 +375,26 @@ impl Farm {
         w.jobs.reserve(jobs.len());
         let now = self.now();
         for k in jobs {
-            let ready = matches!(self.sched.state(k), Some(JobState::Ready { .. }));
-            self.track_ready(
+            let st = self.sched.state(k);
+            let ready = matches!(st, Some(JobState::Ready { .. }));
+            self.ready_age.track(
                 k.chain as usize * self.speeds() + k.speed as usize,
                 ready,
                 now,
             );
-            let st = self.sched.state(k);
+            let kind = st.as_ref().map_or(StateKind::Waiting, JobState::kind);
             let (attempts, owner, deadline_ms, error) = match st {
                 // The owner of a ready job is the holder that may take it back after a restart.
                 Some(JobState::Ready { attempts }) => {
-                    (Some(*attempts), self.sched.adoptable(k), None, None)
+                    (Some(attempts), self.sched.adoptable(k), None, None)
                 }
                 Some(JobState::Leased {
                     worker,
                     attempt,
                     deadline,
-                }) => (Some(*attempt), Some(*worker), Some(*deadline), None),
+                }) => (Some(attempt), Some(worker), Some(deadline), None),
                 Some(JobState::Failed { attempts, error }) => {
-                    (Some(*attempts), None, None, Some(error.clone()))
+                    (Some(attempts), None, None, Some(error))
                 }
                 // A waiting job's count is the scheduler's: a lease that a restart voided before
                 // its ladder left the job waiting is not an attempt, though the store counted it.
@@ -359,7 +404,7 @@ impl Farm {
             };
             w.jobs.push(JobUpdate {
                 id: self.job_id(k),
-                status: st.map_or(StateKind::Waiting, JobState::kind),
+                status: kind,
                 attempts,
                 owner,
                 deadline_ms,
@@ -434,50 +479,21 @@ impl Farm {
     fn ready_since_start(&mut self) {
         let now = self.now();
         let speeds = self.speeds();
-        self.ready_since = vec![NOT_READY; self.job_ids.len()];
-        for i in 0..self.job_ids.len() {
+        self.ready_age = ReadyAge::new(self.n_jobs);
+        for i in 0..self.n_jobs {
             let k = JobKey {
                 chain: (i / speeds.max(1)) as u32,
                 speed: (i % speeds.max(1)) as u16,
             };
             if matches!(self.sched.state(k), Some(JobState::Ready { .. })) {
-                self.ready_since[i] = now;
-                self.ready_order.push_back((now, i as u32));
+                self.ready_age.track(i, true, now);
             }
-        }
-    }
-
-    /// Notes whether the job of index `i` is ready after a change (from [`Farm::drain`]).
-    fn track_ready(&mut self, i: usize, ready: bool, now: Millis) {
-        let Some(since) = self.ready_since.get_mut(i) else {
-            return;
-        };
-        match (ready, *since == NOT_READY) {
-            (true, true) => {
-                *since = now;
-                self.ready_order.push_back((now, i as u32));
-            }
-            (false, false) => *since = NOT_READY,
-            _ => {}
-        }
-        // Entries of jobs that left the ready state stay in the queue until they reach its front;
-        // keep them from piling up behind a job that stays ready for long.
-        if self.ready_order.len() > 2 * self.ready_since.len() + 64 {
-            let since = &self.ready_since;
-            self.ready_order
-                .retain(|&(t, j)| since.get(j as usize) == Some(&t));
         }
     }
 
     /// Since when the job that has been ready longest is ready (`None`: no job is ready).
     pub fn oldest_ready(&mut self) -> Option<Millis> {
-        while let Some(&(t, j)) = self.ready_order.front() {
-            if self.ready_since.get(j as usize) == Some(&t) {
-                return Some(t);
-            }
-            self.ready_order.pop_front();
-        }
-        None
+        self.ready_age.oldest()
     }
 
     /// Whether every worker seen within `recent_ms` has been told that the campaign is complete.
@@ -622,7 +638,7 @@ mod tests {
             chain: farm.sched.chain(0, 0).unwrap(),
             speed: 1,
         };
-        assert_eq!(farm.sched.state(twenty), Some(&JobState::Waiting));
+        assert_eq!(farm.sched.state(twenty), Some(JobState::Waiting));
         let mut farm = start(&store, 10, 1).await;
         let l = farm.sched.lease(2, 0, 1, &HashSet::new());
         assert_eq!((l[0].job.speed, l[0].attempt), (0, 1));

@@ -22,6 +22,7 @@ mod error;
 mod farm;
 mod grpc;
 pub mod metrics;
+mod ready_age;
 pub mod statistics;
 pub mod version;
 
@@ -576,7 +577,7 @@ fn supersede(
     let keys: Vec<(u64, JobKey)> = jobs
         .iter()
         .filter_map(|&id| Some((id, f.key(id)?)))
-        .filter(|(_, k)| f.sched.state(*k).map(JobState::kind) == Some(StateKind::Done))
+        .filter(|(_, k)| f.sched.state(*k).as_ref().map(JobState::kind) == Some(StateKind::Done))
         .collect();
     let reopened = f
         .sched

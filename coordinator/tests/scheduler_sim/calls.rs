@@ -218,7 +218,7 @@ impl Sim {
                     ensure!(cancelled.contains(&j), "unknown job {j} not cancelled");
                     continue;
                 };
-                let st = f.sched.state(k).cloned();
+                let st = f.sched.state(k);
                 let mine = self.model.live_holder(j) == Some(id);
                 let adoptable = self.model.adoptable(j, id);
                 if cancelled.contains(&j) {
@@ -437,7 +437,7 @@ impl Sim {
                 .into_iter()
                 .filter(|j| {
                     matches!(f.key(*j).and_then(|k| f.sched.state(k)),
-                        Some(JobState::Leased { worker, .. }) if *worker == id)
+                        Some(JobState::Leased { worker, .. }) if worker == id)
                 })
                 .collect()
         };

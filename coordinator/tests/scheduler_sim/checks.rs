@@ -57,8 +57,8 @@ impl Sim {
                     worker, deadline, ..
                 } => ensure!(
                     told.is_some_and(|g| g.end == End::Live
-                        && g.worker == *worker
-                        && g.deadline == *deadline),
+                        && g.worker == worker
+                        && g.deadline == deadline),
                     "job {j} is leased to w{worker} until {deadline}; the workers were told {told:?}"
                 ),
                 other => ensure!(
@@ -100,7 +100,7 @@ impl Sim {
                 r.result.worker_id
             );
             match f.key(j).and_then(|k| f.sched.state(k)) {
-                Some(JobState::Done { eta_g }) if *eta_g == eta => {}
+                Some(JobState::Done { eta_g }) if eta_g == eta => {}
                 other => return Err(format!("job {j} has a stored result but is {other:?}")),
             }
             let sc = (r.scenario.scenario_id - 1) as u32;

@@ -201,9 +201,9 @@ impl Sim {
     pub fn index_jobs(&mut self) -> Result<(), String> {
         let f = self.shared.lock();
         let l = &f.loaded;
-        let mut jobs = Vec::with_capacity(l.jobs.len());
+        let mut jobs = Vec::new();
         let mut by_chain = vec![vec![0u64; l.speeds.len()]; l.chains.len()];
-        for (i, &(chain, rung)) in l.jobs.iter().enumerate() {
+        for (i, (chain, rung)) in f.job_keys().enumerate() {
             let c = l.chains[chain as usize];
             let s = &l.scenarios[c.scenario as usize].row;
             let speed = l.speeds[rung as usize].1.value;
