@@ -129,7 +129,9 @@ impl StatisticsKeeper {
                     .collect(),
             );
         }
-        let records = self.store.critical_speeds(&Filter::default()).await?;
+        // Only the scenarios small enough to keep are read: a million-job campaign's one scenario of
+        // 100,000 records took some 25 MB of the coordinator's memory at every pass.
+        let records = self.store.critical_speeds_up_to(MAX_KEPT_RECORDS).await?;
         let samples = scenario_samples(&records);
         let stored = self.stored.get_or_insert_default();
         // Scenarios too large to keep are treated like those without a curve: theirs is removed.

@@ -24,6 +24,7 @@ mod types;
 mod verify;
 mod writer;
 
+use std::collections::HashMap;
 use std::future::Future;
 use std::path::Path;
 use std::pin::Pin;
@@ -128,6 +129,19 @@ pub trait CampaignStore: Send + Sync + 'static {
 
     /// Decided critical speeds matching the filter, by scenario and record.
     async fn critical_speeds(&self, f: &Filter) -> Result<Vec<CriticalRecord>, StoreError>;
+
+    /// Every decided critical speed of the scenarios that have at most `max` of them, by scenario and
+    /// record: those of [`CampaignStore::critical_speeds`] with no filter, less the larger scenarios'
+    /// (which the statistics keeper leaves out, so that it need not read them).
+    async fn critical_speeds_up_to(&self, max: usize) -> Result<Vec<CriticalRecord>, StoreError> {
+        let mut all = self.critical_speeds(&Filter::default()).await?;
+        let mut count: HashMap<i64, usize> = HashMap::new();
+        for r in &all {
+            *count.entry(r.scenario.scenario_id).or_default() += 1;
+        }
+        all.retain(|r| count[&r.scenario.scenario_id] <= max);
+        Ok(all)
+    }
 
     /// Jobs parked as failed, by id.
     async fn failed(&self) -> Result<Vec<FailedJob>, StoreError>;

@@ -110,6 +110,73 @@ pub struct SqliteStore {
 }
 
 impl SqliteStore {
+    /// [`CampaignStore::critical_speeds`], of only the scenarios with at most `max` decided critical
+    /// speeds when `max` is given (chosen in the same statement, so from the same snapshot).
+    async fn critical_rows(
+        &self,
+        f: &Filter,
+        max: Option<usize>,
+    ) -> Result<Vec<CriticalRecord>, StoreError> {
+        let sc = self.scenario_ids(f).await?;
+        type Row = (
+            i64,
+            i64,
+            f64,
+            f64,
+            bool,
+            Option<f64>,
+            Option<f64>,
+            Option<String>,
+        );
+        let rows: Vec<Row> = sqlx::query_as(
+            "SELECT c.scenario_id, c.record, v.vc_kmh, v.vc_m_s, v.censored, v.first_accident_kmh, v.vc_speed, \
+             v.governing FROM critical_speeds v JOIN chains c ON c.id = v.chain_id \
+             WHERE ?1 IS NULL OR c.scenario_id IN (SELECT c2.scenario_id FROM critical_speeds v2 \
+             JOIN chains c2 ON c2.id = v2.chain_id GROUP BY c2.scenario_id HAVING count(*) <= ?1) \
+             ORDER BY c.scenario_id, c.record",
+        )
+        .bind(max.map(|m| m.min(i64::MAX as usize) as i64))
+        .fetch_all(&self.pool)
+        .await?;
+        // With a solver version: the chains with a result of another version are left out.
+        let mixed: HashSet<(i64, i64)> = match &f.solver_version {
+            None => HashSet::new(),
+            Some(v) => sqlx::query_as(
+                "SELECT DISTINCT c.scenario_id, c.record FROM results r JOIN jobs j ON j.id = r.job_id \
+                 JOIN chains c ON c.id = j.chain_id WHERE r.solver_version <> ?",
+            )
+            .bind(v)
+            .fetch_all(&self.pool)
+            .await?
+            .into_iter()
+            .collect(),
+        };
+        let mut out = Vec::with_capacity(rows.len());
+        for (s, record, kmh, m_s, censored, first, speed, mode) in rows {
+            let Some((_, key)) = sc.get(&s) else { continue };
+            if mixed.contains(&(s, record)) {
+                continue;
+            }
+            let record = record as u64;
+            if f.record.is_some_and(|x| x != record) {
+                continue;
+            }
+            out.push(CriticalRecord {
+                scenario: key.clone(),
+                record,
+                value: CriticalValue {
+                    m_s,
+                    kmh,
+                    speed,
+                    censored,
+                    first_accident_kmh: first,
+                    governing: mode.as_deref().map(Governing::parse).transpose()?,
+                },
+            });
+        }
+        Ok(out)
+    }
+
     /// Opens the database a coordinator serves from: refuses a file that is not a campaign database
     /// (a directory, a text file, another application's SQLite file) before creating anything, takes
     /// its exclusive lock, creates the file if it does not exist, applies the migrations and starts the
@@ -663,60 +730,11 @@ impl CampaignStore for SqliteStore {
     }
 
     async fn critical_speeds(&self, f: &Filter) -> Result<Vec<CriticalRecord>, StoreError> {
-        let sc = self.scenario_ids(f).await?;
-        type Row = (
-            i64,
-            i64,
-            f64,
-            f64,
-            bool,
-            Option<f64>,
-            Option<f64>,
-            Option<String>,
-        );
-        let rows: Vec<Row> = sqlx::query_as(
-            "SELECT c.scenario_id, c.record, v.vc_kmh, v.vc_m_s, v.censored, v.first_accident_kmh, v.vc_speed, \
-             v.governing FROM critical_speeds v JOIN chains c ON c.id = v.chain_id ORDER BY c.scenario_id, c.record",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        // With a solver version: the chains with a result of another version are left out.
-        let mixed: HashSet<(i64, i64)> = match &f.solver_version {
-            None => HashSet::new(),
-            Some(v) => sqlx::query_as(
-                "SELECT DISTINCT c.scenario_id, c.record FROM results r JOIN jobs j ON j.id = r.job_id \
-                 JOIN chains c ON c.id = j.chain_id WHERE r.solver_version <> ?",
-            )
-            .bind(v)
-            .fetch_all(&self.pool)
-            .await?
-            .into_iter()
-            .collect(),
-        };
-        let mut out = Vec::with_capacity(rows.len());
-        for (s, record, kmh, m_s, censored, first, speed, mode) in rows {
-            let Some((_, key)) = sc.get(&s) else { continue };
-            if mixed.contains(&(s, record)) {
-                continue;
-            }
-            let record = record as u64;
-            if f.record.is_some_and(|x| x != record) {
-                continue;
-            }
-            out.push(CriticalRecord {
-                scenario: key.clone(),
-                record,
-                value: CriticalValue {
-                    m_s,
-                    kmh,
-                    speed,
-                    censored,
-                    first_accident_kmh: first,
-                    governing: mode.as_deref().map(Governing::parse).transpose()?,
-                },
-            });
-        }
-        Ok(out)
+        self.critical_rows(f, None).await
+    }
+
+    async fn critical_speeds_up_to(&self, max: usize) -> Result<Vec<CriticalRecord>, StoreError> {
+        self.critical_rows(&Filter::default(), Some(max)).await
     }
 
     async fn failed(&self) -> Result<Vec<FailedJob>, StoreError> {

@@ -253,6 +253,9 @@ pub(super) async fn writes_and_reads_back(s: &dyn CampaignStore) {
         (vc[0].value.speed, vc[0].value.governing),
         (Some(0.0), Some(Governing::Yawing))
     );
+    // The scenarios with at most `max` decided V_c: all of them, or none of the one with one.
+    assert_eq!(s.critical_speeds_up_to(1).await.expect("V_c"), vc);
+    assert_eq!(s.critical_speeds_up_to(0).await.expect("V_c"), []);
     assert_eq!(l.max_worker_id, 1);
     assert_eq!(
         l.workers,
