@@ -265,7 +265,7 @@ impl Scheduler {
             .jobs
             .iter()
             .enumerate()
-            .filter(|(_, s)| matches!(s, Slot::Failed { .. }))
+            .filter(|(_, s)| s.kind() == super::StateKind::Failed)
             .map(|(i, _)| JobKey {
                 chain: (i / n) as u32,
                 speed: (i % n) as u16,

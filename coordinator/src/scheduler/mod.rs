@@ -29,11 +29,11 @@ use std::collections::{BTreeSet, HashMap};
 
 pub use adaptive::{AdaptivePlan, AdaptiveStage, AdaptiveStatus};
 pub use ready::{MAX_RECORDS, MAX_SCENARIOS, MAX_SPEEDS};
-use state::Slot;
 pub use state::{
     CriticalSpeed, JobKey, JobState, Lease, LeaseOrder, Millis, Policy, ReportOutcome, StateCounts,
     StateKind, UnknownState,
 };
+use state::{Packed, Slot};
 
 use ready::ReadyIndex;
 
@@ -48,9 +48,11 @@ pub struct Scheduler {
     quota: Vec<u64>,
     /// Job states, dense: `jobs[chain * speeds + speed]`; the holder and deadline of each leased job
     /// are in `leases`, the error of each failed one in `errors`.
-    jobs: Vec<Slot>,
+    jobs: Vec<Packed>,
     leases: HashMap<JobKey, (u64, Millis)>,
     errors: HashMap<JobKey, String>,
+    /// The η_G of done jobs that [`Packed`] cannot hold (NaNs of one pattern; none in practice).
+    etas_aside: HashMap<JobKey, f64>,
     /// Ready jobs by (record, scenario, speed).
     ready: ReadyIndex,
     /// Lease deadlines, so that expiry costs O(expired) instead of a scan of every job.
@@ -134,6 +136,7 @@ impl Scheduler {
             jobs: Vec::new(),
             leases: HashMap::new(),
             errors: HashMap::new(),
+            etas_aside: HashMap::new(),
             ready: ReadyIndex::default(),
             deadlines: BTreeSet::new(),
             critical: HashMap::new(),
@@ -213,7 +216,10 @@ impl Scheduler {
         if k.speed >= self.speeds {
             return None;
         }
-        self.jobs.get(self.index(k)).copied()
+        let p = *self.jobs.get(self.index(k))?;
+        Some(p.unpack().unwrap_or_else(|| Slot::Done {
+            eta_g: self.etas_aside.get(&k).copied().unwrap_or_default(),
+        }))
     }
 
     /// A job's state, from its slot and the tables beside it.
@@ -243,7 +249,7 @@ impl Scheduler {
         let i = self.index(job);
         if i >= self.jobs.len() {
             self.counts.waiting += i + 1 - self.jobs.len();
-            self.jobs.resize(i + 1, Slot::Waiting);
+            self.jobs.resize(i + 1, Packed::WAITING);
         }
         *self.counts.get_mut(st.kind()) += 1;
         let slot = match st {
@@ -264,18 +270,23 @@ impl Scheduler {
                 Slot::Failed { attempts }
             }
         };
-        let old = std::mem::replace(&mut self.jobs[i], slot);
-        *self.counts.get_mut(old.kind()) -= 1;
-        match (old, slot) {
-            (Slot::Leased { .. }, Slot::Leased { .. })
-            | (Slot::Failed { .. }, Slot::Failed { .. }) => {}
-            (Slot::Leased { .. }, _) => {
-                self.leases.remove(&job);
+        let packed = Packed::pack(slot).unwrap_or_else(|| {
+            if let Slot::Done { eta_g } = slot {
+                self.etas_aside.insert(job, eta_g);
             }
-            (Slot::Failed { .. }, _) => {
-                self.errors.remove(&job);
-            }
-            _ => {}
+            Packed::DONE_ASIDE
+        });
+        let old = std::mem::replace(&mut self.jobs[i], packed);
+        let (was, is) = (old.kind(), slot.kind());
+        *self.counts.get_mut(was) -= 1;
+        if was == StateKind::Leased && is != StateKind::Leased {
+            self.leases.remove(&job);
+        }
+        if was == StateKind::Failed && is != StateKind::Failed {
+            self.errors.remove(&job);
+        }
+        if old == Packed::DONE_ASIDE && packed != Packed::DONE_ASIDE {
+            self.etas_aside.remove(&job);
         }
         if !self.changed_all {
             self.changed_jobs.push(job);
@@ -346,6 +357,26 @@ mod tests {
         s.grow_quota(0, 2); // never lowers
         assert_eq!(s.counts().ready, 2, "records 1 and 2 released");
         assert!(s.chain(0, 2).is_some() && s.chain(0, 3).is_none());
+    }
+
+    #[test]
+    fn an_eta_the_table_cannot_pack_is_kept_aside_bit_for_bit() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 2);
+        let l = s.lease(1, 0, 2, &none());
+        let odd = f64::from_bits(0xFFFF_0000_0000_0007);
+        s.complete(l[0].job, odd);
+        s.complete(l[1].job, 0.5);
+        match s.state(l[0].job) {
+            Some(JobState::Done { eta_g }) => assert_eq!(eta_g.to_bits(), odd.to_bits()),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(s.state(l[1].job), Some(JobState::Done { eta_g: 0.5 }));
+        assert_eq!((s.counts().done, s.etas_aside.len()), (2, 1));
+        assert_eq!(s.audit(), Ok(()));
+        // Run again: the η_G kept aside goes.
+        s.supersede(&[l[0].job]);
+        assert_eq!(s.state(l[0].job), Some(JobState::Ready { attempts: 0 }));
+        assert!(s.etas_aside.is_empty());
     }
 
     #[test]

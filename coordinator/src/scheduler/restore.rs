@@ -35,7 +35,7 @@ impl Scheduler {
         let mut s = Scheduler::with_plan(policy, wind_group, vec![0; n_sc], speeds, plan);
         // Every job starts waiting, and is in the journal.
         let n_jobs = chains.len() * speeds as usize;
-        s.jobs = vec![super::Slot::Waiting; n_jobs];
+        s.jobs = vec![super::Packed::WAITING; n_jobs];
         s.counts.waiting += n_jobs;
         s.changed_all = true;
         for (i, &(sc, r)) in chains.iter().enumerate() {

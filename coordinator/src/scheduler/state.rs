@@ -65,6 +65,69 @@ impl Slot {
     }
 }
 
+/// The bits every packed state but a done job's η_G has on top: a NaN's (sign, exponent and the two
+/// highest mantissa bits set), which no result has (the result rules refuse a NaN).
+const NOT_ETA: u64 = 0xFFFF << 48;
+
+/// A [`Slot`] in the 8 bytes the job table keeps per job: a done job is its η_G's bits, any other state
+/// [`NOT_ETA`] with its kind's code in bits 32–39 and its attempt count below. A done job whose η_G has
+/// the [`NOT_ETA`] bits all the same is [`Packed::DONE_ASIDE`], its η_G kept beside the table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Packed(u64);
+
+impl Packed {
+    pub(super) const WAITING: Packed = Packed::code(StateKind::Waiting, 0);
+    pub(super) const DONE_ASIDE: Packed = Packed::code(StateKind::Done, 0);
+
+    const fn code(k: StateKind, n: u32) -> Packed {
+        Packed(NOT_ETA | ((k.code() as u64) << 32) | n as u64)
+    }
+
+    /// The packed slot; `None` for a done job whose η_G must be kept aside.
+    pub(super) fn pack(s: Slot) -> Option<Packed> {
+        Some(match s {
+            Slot::Done { eta_g } => {
+                let b = eta_g.to_bits();
+                return (b & NOT_ETA != NOT_ETA).then_some(Packed(b));
+            }
+            Slot::Waiting => Packed::WAITING,
+            Slot::Ready { attempts } => Packed::code(StateKind::Ready, attempts),
+            Slot::Leased { attempt } => Packed::code(StateKind::Leased, attempt),
+            Slot::Skipped => Packed::code(StateKind::Skipped, 0),
+            Slot::Failed { attempts } => Packed::code(StateKind::Failed, attempts),
+        })
+    }
+
+    /// The slot; `None` for [`Packed::DONE_ASIDE`].
+    pub(super) fn unpack(self) -> Option<Slot> {
+        if self.0 & NOT_ETA != NOT_ETA {
+            return Some(Slot::Done {
+                eta_g: f64::from_bits(self.0),
+            });
+        }
+        let n = self.0 as u32;
+        Some(match self.kind() {
+            StateKind::Waiting => Slot::Waiting,
+            StateKind::Ready => Slot::Ready { attempts: n },
+            StateKind::Leased => Slot::Leased { attempt: n },
+            StateKind::Done => return None,
+            StateKind::Skipped => Slot::Skipped,
+            StateKind::Failed => Slot::Failed { attempts: n },
+        })
+    }
+
+    pub(super) fn kind(self) -> StateKind {
+        if self.0 & NOT_ETA != NOT_ETA {
+            return StateKind::Done;
+        }
+        let code = (self.0 >> 32) as u8;
+        StateKind::ALL
+            .into_iter()
+            .find(|k| k.code() == code)
+            .unwrap_or(StateKind::Done)
+    }
+}
+
 impl JobState {
     /// The kind of state, without its data.
     pub fn kind(&self) -> StateKind {
@@ -275,7 +338,41 @@ mod tests {
         );
         assert_eq!(JobState::Done { eta_g: 0.5 }.as_str(), "done");
         assert_eq!(JobState::Ready { attempts: 1 }.kind(), StateKind::Ready);
-        assert_eq!(std::mem::size_of::<Slot>(), 16);
+        assert_eq!(std::mem::size_of::<Packed>(), 8);
+    }
+
+    #[test]
+    fn packed_slots_round_trip() {
+        let odd = f64::from_bits(NOT_ETA | 5);
+        for s in [
+            Slot::Waiting,
+            Slot::Ready { attempts: 0 },
+            Slot::Ready { attempts: u32::MAX },
+            Slot::Leased { attempt: 3 },
+            Slot::Skipped,
+            Slot::Failed { attempts: 2 },
+            Slot::Done { eta_g: 0.0 },
+            Slot::Done { eta_g: -0.0 },
+            Slot::Done { eta_g: 1.25 },
+            Slot::Done {
+                eta_g: f64::INFINITY,
+            },
+            Slot::Done {
+                eta_g: f64::NEG_INFINITY,
+            },
+            Slot::Done { eta_g: f64::NAN },
+        ] {
+            let p = Packed::pack(s).unwrap();
+            assert_eq!(p.kind(), s.kind());
+            // Bit for bit (a NaN too).
+            assert_eq!(format!("{:?}", p.unpack()), format!("{:?}", Some(s)));
+            if let (Slot::Done { eta_g }, Some(Slot::Done { eta_g: back })) = (s, p.unpack()) {
+                assert_eq!(eta_g.to_bits(), back.to_bits());
+            }
+        }
+        assert_eq!(Packed::pack(Slot::Done { eta_g: odd }), None);
+        assert_eq!(Packed::DONE_ASIDE.unpack(), None);
+        assert_eq!(Packed::DONE_ASIDE.kind(), StateKind::Done);
     }
 
     #[test]
