@@ -33,6 +33,7 @@ pub use state::{
     CriticalSpeed, JobKey, JobState, Lease, LeaseOrder, Millis, Policy, ReportOutcome, StateCounts,
     StateKind, UnknownState,
 };
+use state::{Packed, Slot};
 
 use ready::ReadyIndex;
 
@@ -45,8 +46,13 @@ pub struct Scheduler {
     /// Wind record id of each scenario's records: chains of scenarios with the same id share records.
     wind_group: Vec<u32>,
     quota: Vec<u64>,
-    /// Job states, dense: `jobs[chain * speeds + speed]`.
-    jobs: Vec<JobState>,
+    /// Job states, dense: `jobs[chain * speeds + speed]`; the holder and deadline of each leased job
+    /// are in `leases`, the error of each failed one in `errors`.
+    jobs: Vec<Packed>,
+    leases: HashMap<JobKey, (u64, Millis)>,
+    errors: HashMap<JobKey, String>,
+    /// The η_G of done jobs that [`Packed`] cannot hold (NaNs of one pattern; none in practice).
+    etas_aside: HashMap<JobKey, f64>,
     /// Ready jobs by (record, scenario, speed).
     ready: ReadyIndex,
     /// Lease deadlines, so that expiry costs O(expired) instead of a scan of every job.
@@ -56,6 +62,9 @@ pub struct Scheduler {
     /// Jobs by state.
     counts: StateCounts,
     changed_jobs: Vec<JobKey>,
+    /// The journal holds every job, whatever `changed_jobs` says: a restore touches them all, and
+    /// journals them so without a key per change (two per job and more, before).
+    changed_all: bool,
     changed_chains: Vec<u32>,
     /// Attempts of waiting jobs that had some ([`Scheduler::restore`] leaves them waiting for their
     /// ladder or the adaptive design): kept until the job is released, so that the store keeps them
@@ -125,12 +134,16 @@ impl Scheduler {
             wind_group,
             quota: vec![0; quota.len()],
             jobs: Vec::new(),
+            leases: HashMap::new(),
+            errors: HashMap::new(),
+            etas_aside: HashMap::new(),
             ready: ReadyIndex::default(),
             deadlines: BTreeSet::new(),
             critical: HashMap::new(),
             chain_of: HashMap::new(),
             counts: StateCounts::default(),
             changed_jobs: Vec::new(),
+            changed_all: false,
             changed_chains: Vec::new(),
             restored_attempts: HashMap::new(),
             reported_errors: HashMap::new(),
@@ -184,7 +197,7 @@ impl Scheduler {
         self.chains[chain as usize]
     }
 
-    pub fn state(&self, job: JobKey) -> Option<&JobState> {
+    pub fn state(&self, job: JobKey) -> Option<JobState> {
         self.job(job)
     }
 
@@ -198,19 +211,37 @@ impl Scheduler {
         k.chain as usize * self.speeds as usize + k.speed as usize
     }
 
-    fn job(&self, k: JobKey) -> Option<&JobState> {
+    /// A job's slot in the table.
+    fn slot(&self, k: JobKey) -> Option<Slot> {
         if k.speed >= self.speeds {
             return None;
         }
-        self.jobs.get(self.index(k))
+        let p = *self.jobs.get(self.index(k))?;
+        Some(p.unpack().unwrap_or_else(|| Slot::Done {
+            eta_g: self.etas_aside.get(&k).copied().unwrap_or_default(),
+        }))
     }
 
-    fn job_mut(&mut self, k: JobKey) -> Option<&mut JobState> {
-        if k.speed >= self.speeds {
-            return None;
-        }
-        let i = self.index(k);
-        self.jobs.get_mut(i)
+    /// A job's state, from its slot and the tables beside it.
+    fn job(&self, k: JobKey) -> Option<JobState> {
+        Some(match self.slot(k)? {
+            Slot::Waiting => JobState::Waiting,
+            Slot::Ready { attempts } => JobState::Ready { attempts },
+            Slot::Leased { attempt } => {
+                let (worker, deadline) = self.leases.get(&k).copied().unwrap_or_default();
+                JobState::Leased {
+                    worker,
+                    attempt,
+                    deadline,
+                }
+            }
+            Slot::Done { eta_g } => JobState::Done { eta_g },
+            Slot::Skipped => JobState::Skipped,
+            Slot::Failed { attempts } => JobState::Failed {
+                attempts,
+                error: self.errors.get(&k).cloned().unwrap_or_default(),
+            },
+        })
     }
 
     /// Sets a job's state, keeping the counts and journalling the change.
@@ -218,12 +249,48 @@ impl Scheduler {
         let i = self.index(job);
         if i >= self.jobs.len() {
             self.counts.waiting += i + 1 - self.jobs.len();
-            self.jobs.resize(i + 1, JobState::Waiting);
+            self.jobs.resize(i + 1, Packed::WAITING);
         }
         *self.counts.get_mut(st.kind()) += 1;
-        let old = std::mem::replace(&mut self.jobs[i], st);
-        *self.counts.get_mut(old.kind()) -= 1;
-        self.changed_jobs.push(job);
+        let slot = match st {
+            JobState::Waiting => Slot::Waiting,
+            JobState::Ready { attempts } => Slot::Ready { attempts },
+            JobState::Leased {
+                worker,
+                attempt,
+                deadline,
+            } => {
+                self.leases.insert(job, (worker, deadline));
+                Slot::Leased { attempt }
+            }
+            JobState::Done { eta_g } => Slot::Done { eta_g },
+            JobState::Skipped => Slot::Skipped,
+            JobState::Failed { attempts, error } => {
+                self.errors.insert(job, error);
+                Slot::Failed { attempts }
+            }
+        };
+        let packed = Packed::pack(slot).unwrap_or_else(|| {
+            if let Slot::Done { eta_g } = slot {
+                self.etas_aside.insert(job, eta_g);
+            }
+            Packed::DONE_ASIDE
+        });
+        let old = std::mem::replace(&mut self.jobs[i], packed);
+        let (was, is) = (old.kind(), slot.kind());
+        *self.counts.get_mut(was) -= 1;
+        if was == StateKind::Leased && is != StateKind::Leased {
+            self.leases.remove(&job);
+        }
+        if was == StateKind::Failed && is != StateKind::Failed {
+            self.errors.remove(&job);
+        }
+        if old == Packed::DONE_ASIDE && packed != Packed::DONE_ASIDE {
+            self.etas_aside.remove(&job);
+        }
+        if !self.changed_all {
+            self.changed_jobs.push(job);
+        }
     }
 
     /// The attempts of a waiting job: those it had when a restore left it waiting (0 for most).
@@ -290,6 +357,26 @@ mod tests {
         s.grow_quota(0, 2); // never lowers
         assert_eq!(s.counts().ready, 2, "records 1 and 2 released");
         assert!(s.chain(0, 2).is_some() && s.chain(0, 3).is_none());
+    }
+
+    #[test]
+    fn an_eta_the_table_cannot_pack_is_kept_aside_bit_for_bit() {
+        let mut s = Scheduler::new(policy(false), vec![0], vec![1], 2);
+        let l = s.lease(1, 0, 2, &none());
+        let odd = f64::from_bits(0xFFFF_0000_0000_0007);
+        s.complete(l[0].job, odd);
+        s.complete(l[1].job, 0.5);
+        match s.state(l[0].job) {
+            Some(JobState::Done { eta_g }) => assert_eq!(eta_g.to_bits(), odd.to_bits()),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(s.state(l[1].job), Some(JobState::Done { eta_g: 0.5 }));
+        assert_eq!((s.counts().done, s.etas_aside.len()), (2, 1));
+        assert_eq!(s.audit(), Ok(()));
+        // Run again: the η_G kept aside goes.
+        s.supersede(&[l[0].job]);
+        assert_eq!(s.state(l[0].job), Some(JobState::Ready { attempts: 0 }));
+        assert!(s.etas_aside.is_empty());
     }
 
     #[test]
