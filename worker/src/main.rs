@@ -9,18 +9,19 @@
 //! `STOP_GRACE`, 5 s, and otherwise handed back too; a coordinator that cannot be reached is not waited
 //! for, and a second signal, 0.3 s or more after the first, ends the worker at once: what it did not
 //! report is run again); 3 when the coordinator refuses the token; 4 when the coordinator stayed
-//! unreachable for `--give-up-after` seconds; 1 on any other error that retrying cannot fix (among them a coordinator of another solver version, which refuses the worker). A
-//! coordinator that is down is retried with capped backoff.
+//! unreachable for `--give-up-after` seconds; 1 on any other error that retrying cannot fix (among
+//! them a coordinator of another solver version, which refuses the worker). A coordinator that is down
+//! is retried with capped backoff.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use wvbi_worker::logging::LogFormat;
+use wvbi_worker::{Config, Exit, Fatal, Mode};
 
 /// A signal this soon after the first one is taken as the same stop request delivered twice.
 const SECOND_SIGNAL_AFTER: std::time::Duration = std::time::Duration::from_millis(300);
-use wvbi_worker::logging::LogFormat;
-use wvbi_worker::{Config, Exit, Fatal, Mode};
 
 #[derive(Parser, Debug)]
 #[command(

@@ -271,7 +271,7 @@ pub fn bench_campaign(
     outln!(
         "  time stepping {us_per_step:.2} µs per step, {mean_steps:.0} steps per simulation on average; the whole CPU is {cpu_over_stepping:.2} × the time stepping's"
     );
-    outln!("  CPU split (CPU time of the solver threads inside each part; parallel_helpers: the rayon threads that run the parallel parts of record synthesis and deck loads):");
+    outln!("  CPU split (CPU time of the solver threads inside each part; parallel_helpers: the rayon threads that run the parallel parts of record synthesis and deck loads, and of the coordinator's bootstrap curves):");
     for (name, s) in split {
         outln!("    {name:<22} {s:>8.1} s  ({:>4.1} %)", 100.0 * s / cpu);
     }

@@ -451,7 +451,12 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(n) = cli.threads {
         pool = pool.num_threads(n.max(1));
     }
-    pool.build_global()?;
+    if let Err(e) = pool.build_global() {
+        // Only --threads needs this pool; without it a pool already in place will do.
+        if cli.threads.is_some() {
+            return Err(e.into());
+        }
+    }
     match cli.command {
         Command::Inputs {
             which:
