@@ -1016,7 +1016,18 @@ mod tests {
         ] {
             sqlx::query(sql).execute(&pool).await.unwrap();
         }
+        // The database as an old wvbi leaves it: in WAL mode, everything checkpointed, no file beside
+        // it. (A closed pool sometimes leaves its `-wal` and `-shm` behind for a while, and a reader
+        // that finds a `-wal` must read through it; so the test reads a copy of the main file.)
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&pool)
+            .await
+            .unwrap();
         close_pool(&pool).await;
+        let written = db;
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("old.wvbi.sqlite");
+        std::fs::copy(&written, &db).unwrap();
         let bytes = std::fs::read(&db).unwrap();
 
         let s = SqliteStore::open_reader(&db).await.unwrap();
